@@ -154,13 +154,31 @@ int run_bench(const BenchOptions& o) {
   std::vector<AccelKind> accels;
   for (const auto& a : split(o.accels)) accels.push_back(parse_accel(a));
   const DeviceKind device = parse_device(o.device);
-  // (structure, brute-force mapping) pairs: the mapping is a GPU notion of brute force only
-  std::vector<std::pair<AccelKind, BruteMapping>> variants;
+  std::vector<TraceKernel> kernels;
+  for (const auto& k : split(o.kernels)) kernels.push_back(parse_trace_kernel(k));
+  // (structure, brute-force mapping, kernel organisation): the mapping is a GPU notion of brute
+  // force only, the organisation one of the structures
+  struct Variant {
+    AccelKind accel;
+    BruteMapping mapping;
+    TraceKernel kernel;
+  };
+  std::vector<Variant> variants;
   for (AccelKind a : accels) {
-    if (a == AccelKind::Brute && device == DeviceKind::Cuda)
-      for (BruteMapping m : mappings) variants.push_back({a, m});
-    else
-      variants.push_back({a, BruteMapping::RayPerThread});
+    if (a == AccelKind::Brute) {
+      if (device == DeviceKind::Cuda)
+        for (BruteMapping m : mappings) variants.push_back({a, m, TraceKernel::Megakernel});
+      else
+        variants.push_back({a, BruteMapping::RayPerThread, TraceKernel::Megakernel});
+      continue;
+    }
+    for (TraceKernel k : kernels) {
+      if (k == TraceKernel::Wavefront && a != AccelKind::Bvh) {
+        std::printf("(no wavefront kernels for %s: they exist for bvh only)\n", to_string(a));
+        continue;
+      }
+      variants.push_back({a, BruteMapping::RayPerThread, k});
+    }
   }
   const TriangleAlgo algo = parse_triangle_algo(o.triangle);
   if (o.runs < 1) throw Error("--runs must be at least 1");
@@ -191,8 +209,9 @@ int run_bench(const BenchOptions& o) {
     const auto tris = scene.packed_triangles();
     std::vector<Hit> primary_hits;  // from the first variant's primary pass (validated)
 
-    for (const auto& [accel, mapping] : variants) {
+    for (const auto& [accel, mapping, kernel] : variants) {
       TraceOptions opt;
+      opt.kernel = kernel;
       opt.device = device;
       opt.accel = accel;
       opt.triangle = accel == AccelKind::Brute ? algo : TriangleAlgo::Watertight;
@@ -229,10 +248,12 @@ int run_bench(const BenchOptions& o) {
         std::vector<TraversalStats> st(rays.size());
         if (any) tracer.any_hit(rays.data(), rays.size(), occ.data(), st.data());
         else tracer.closest_hit(rays.data(), rays.size(), hits.data(), st.data());
-        double st_nodes = 0.0, st_prims = 0.0;
+        double st_nodes = 0.0, st_prims = 0.0, leaf_cycles = 0.0, total_cycles = 0.0;
         for (const auto& x : st) {
           st_nodes += x.nodes;
           st_prims += x.prims;
+          leaf_cycles += x.leaf_cycles;
+          total_cycles += x.total_cycles;
         }
         if (!rays.empty()) {
           st_nodes /= rays.size();
@@ -243,7 +264,8 @@ int run_bench(const BenchOptions& o) {
         rec["triangles"] = scene.num_triangles();
         rec["accel"] = to_string(accel);
         rec["ray_kind"] = kind_name(kind);
-        rec["variant"] = device == DeviceKind::Cpu ? "cpu-threads" : (accel == AccelKind::Brute ? to_string(mapping) : "thread-per-ray");
+        rec["variant"] = device == DeviceKind::Cpu ? "cpu-threads" : (accel == AccelKind::Brute ? to_string(mapping) : to_string(kernel));
+        rec["kernel_variant"] = accel == AccelKind::Brute ? to_string(mapping) : to_string(kernel);
         rec["triangle_test"] = to_string(opt.triangle);
         rec["device"] = to_string(device);
         rec["card"] = card;
@@ -261,6 +283,8 @@ int run_bench(const BenchOptions& o) {
         rec["accel_bytes"] = tracer.accel_bytes();
         rec["nodes_per_ray"] = st_nodes;
         rec["prims_per_ray"] = st_prims;
+        // share of the traversal's SM cycles spent in leaf calls (GPU statistics pass, clock64)
+        rec["intersect_share"] = total_cycles > 0 ? nlohmann::json(leaf_cycles / total_cycles) : nlohmann::json(nullptr);
         rec["build_nodes"] = tracer.build_stats().nodes;
         rec["build_depth"] = tracer.build_stats().depth;
         rec["sah_cost"] = tracer.build_stats().sah_cost >= 0 ? nlohmann::json(tracer.build_stats().sah_cost) : nlohmann::json(nullptr);
@@ -278,7 +302,7 @@ int run_bench(const BenchOptions& o) {
         records.push_back(rec);
         if (bad) ++failures;
         std::printf("%-10s %-8s %-13s %-17s %-6s %9zu rays %10.2f ms %10s Mrays/s %7.1f nodes %8.1f prims  build %8.1f ms  %s (%zu/%zu)\n",
-                    view.name.c_str(), kind_name(kind), to_string(accel), rec["variant"].get<std::string>().c_str(), to_string(device),
+                    view.name.c_str(), kind_name(kind), to_string(accel), rec["kernel_variant"].get<std::string>().c_str(), to_string(device),
                     rays.size(), med,
                     bad ? "-" : std::to_string(rays.size() / (med * 1e3)).c_str(), st_nodes, st_prims, build_ms,
                     bad ? "FAILED" : "ok", checked - bad, checked);

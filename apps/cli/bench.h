@@ -12,6 +12,7 @@ struct BenchOptions {
   std::string ray_kinds = "primary";            ///< comma-separated: primary, shadow, ao, diffuse
   std::string accels = "bvh";                   ///< comma-separated structures
   std::string variants = "ray-per-thread,shared-triangles,ray-per-block";  ///< brute-force GPU mappings
+  std::string kernels = "megakernel";  ///< kernel organisations of the structures (TraceKernel)
   std::string device = "cuda";
   std::string triangle = "watertight";
   uint32_t width = 1920, height = 1080;

@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
+#include <new>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
@@ -278,6 +279,8 @@ int main(int argc, char** argv) {
   bench_cmd->add_option("--accel", bo.accels, "Comma-separated structures: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
       ->capture_default_str();
   bench_cmd->add_option("--variant", bo.variants, "Comma-separated brute-force GPU thread mappings")->capture_default_str();
+  bench_cmd->add_option("--kernel", bo.kernels, "Comma-separated kernel organisations of the structures: megakernel, persistent, wavefront (bvh only)")
+      ->capture_default_str();
   bench_cmd->add_option("--device", bo.device, "cuda or cpu")->capture_default_str();
   bench_cmd->add_option("--triangle", bo.triangle, "ray-triangle test")->capture_default_str();
   bench_cmd->add_option("--width", bo.width, "Image width")->capture_default_str();
@@ -310,6 +313,9 @@ int main(int argc, char** argv) {
     return cmd_info(scene, as_json, info_accels, grid_lambda, threads);
   } catch (const OutOfMemoryError& e) {
     std::fprintf(stderr, "cutrace: error: %s\n", e.what());
+    return 3;
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "cutrace: error: out of host memory (an allocation failed; nothing was written)\n");
     return 3;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "cutrace: error: %s\n", e.what());

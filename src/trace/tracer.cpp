@@ -24,6 +24,15 @@ const char* to_string(BruteMapping m) {
   return "ray-per-thread";
 }
 
+const char* to_string(TraceKernel k) {
+  switch (k) {
+    case TraceKernel::Persistent: return "persistent";
+    case TraceKernel::Wavefront: return "wavefront";
+    case TraceKernel::Megakernel: break;
+  }
+  return "megakernel";
+}
+
 DeviceKind parse_device(const std::string& s) {
   if (s == "cpu") return DeviceKind::Cpu;
   if (s == "cuda" || s == "gpu") return DeviceKind::Cuda;
@@ -42,7 +51,18 @@ BruteMapping parse_mapping(const std::string& s) {
   throw Error("unknown thread mapping '" + s + "' (choose ray-per-thread, shared-triangles or ray-per-block)");
 }
 
+TraceKernel parse_trace_kernel(const std::string& s) {
+  if (s == "megakernel") return TraceKernel::Megakernel;
+  if (s == "persistent") return TraceKernel::Persistent;
+  if (s == "wavefront") return TraceKernel::Wavefront;
+  throw Error("unknown trace kernel '" + s + "' (choose megakernel, persistent or wavefront)");
+}
+
 Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
+  if (opt.kernel == TraceKernel::Wavefront && opt.accel != AccelKind::Bvh)
+    throw Error(std::string("the wavefront kernels exist for --accel bvh only, not '") + to_string(opt.accel) + "'");
+  if (opt.kernel != TraceKernel::Megakernel && opt.accel == AccelKind::Brute)
+    throw Error("brute force has its own thread mappings (--variant); --kernel applies to the structures");
   if (opt.accel != AccelKind::Brute && opt.triangle != TriangleAlgo::Watertight)
     throw Error(std::string("the ") + to_string(opt.triangle) + " triangle test is available with --accel brute only; '" +
                 to_string(opt.accel) + "' uses the watertight test");

@@ -65,6 +65,45 @@ TEST_P(GpuAccelOracle, MatchesBruteForce) {
   }
 }
 
+TEST_P(GpuAccelOracle, KernelOrganisationsMatchBruteForce) {
+  if (!gpu_usable()) GTEST_SKIP() << "no CUDA device";
+  const Scene s = load_case(GetParam());
+  const auto rays = test::oracle_rays(s, 100000, 0xFEED);
+  TraceOptions bopt;
+  bopt.device = DeviceKind::Cuda;
+  Tracer brute(s, bopt);
+  std::vector<Hit> ref(rays.size());
+  std::vector<uint8_t> ref_occ(rays.size());
+  brute.closest_hit(rays.data(), rays.size(), ref.data());
+  brute.any_hit(rays.data(), rays.size(), ref_occ.data());
+  struct Config {
+    AccelKind accel;
+    TraceKernel kernel;
+  };
+  const Config configs[] = {{AccelKind::Bvh, TraceKernel::Persistent}, {AccelKind::Cwbvh, TraceKernel::Persistent},
+                            {AccelKind::KdTree, TraceKernel::Persistent}, {AccelKind::Bvh, TraceKernel::Wavefront}};
+  for (const Config& c : configs) {
+    TraceOptions opt;
+    opt.accel = c.accel;
+    opt.kernel = c.kernel;
+    opt.device = DeviceKind::Cuda;
+    Tracer gpu(s, opt);
+    for (int round = 0; round < 2; ++round) {  // the second query reuses the backend's buffers
+      std::vector<Hit> hits(rays.size(), Hit{-1.f, 123u, 0.f, 0.f});
+      std::vector<uint8_t> occ(rays.size(), 9);
+      gpu.closest_hit(rays.data(), rays.size(), hits.data());
+      gpu.any_hit(rays.data(), rays.size(), occ.data());
+      size_t bad = 0, bad_occ = 0;
+      for (size_t i = 0; i < rays.size(); ++i) {
+        bad += !test::same_closest_hit(hits[i], ref[i]);
+        bad_occ += occ[i] != ref_occ[i];
+      }
+      EXPECT_EQ(bad, 0u) << to_string(c.accel) << " " << to_string(c.kernel) << " on " << GetParam();
+      EXPECT_EQ(bad_occ, 0u) << to_string(c.accel) << " " << to_string(c.kernel) << " any-hit on " << GetParam();
+    }
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Scenes, GpuAccelOracle,
                          ::testing::Values("teapot.ply", "bunny.ply", "conference.ply", "sponza.ply", "dragon.ply", "sphere-far"),
                          [](const ::testing::TestParamInfo<std::string>& info) {
@@ -97,4 +136,26 @@ TEST(GpuAccel, ConferenceRenderIsTheSameWithEveryStructure) {
                                                              img.pixels[i].z == ref.pixels[i].z);
     EXPECT_LE(diff, img.pixels.size() / 2000) << to_string(kind);  // ties between coplanar triangles aside
   }
+}
+
+TEST(GpuAccel, TraversalStatisticsCountCycles) {
+  if (!gpu_usable()) GTEST_SKIP() << "no CUDA device";
+  const Scene s = load_scene(test::scene_path("teapot.ply"));
+  const auto rays = test::oracle_rays(s, 20000, 3);
+  TraceOptions opt;
+  opt.device = DeviceKind::Cuda;
+  opt.accel = AccelKind::Bvh;
+  Tracer gpu(s, opt);
+  std::vector<Hit> hits(rays.size());
+  std::vector<TraversalStats> st(rays.size());
+  gpu.closest_hit(rays.data(), rays.size(), hits.data(), st.data());
+  double leaf = 0, total = 0;
+  for (const auto& x : st) {
+    EXPECT_LE(x.leaf_cycles, x.total_cycles);
+    leaf += x.leaf_cycles;
+    total += x.total_cycles;
+  }
+  EXPECT_GT(total, 0.0);
+  EXPECT_GT(leaf, 0.0);
+  EXPECT_LT(leaf, total);
 }

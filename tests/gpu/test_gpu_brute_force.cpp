@@ -168,3 +168,93 @@ TEST(Gpu, OutOfMemoryNamesNeededAndFreeBytes) {
   gpu.closest_hit(rays.data(), rays.size(), hits.data());
 #endif
 }
+
+#if CUTRACE_HAS_CUDA
+namespace {
+size_t device_free_bytes() {
+  size_t free_b = 0, total_b = 0;
+  cuda::check(cudaMemGetInfo(&free_b, &total_b), "cudaMemGetInfo");
+  return free_b;
+}
+}  // namespace
+#endif
+
+TEST(Gpu, ThousandBuildDestroyCyclesLeaveDeviceMemoryWhereItStarted) {
+  REQUIRE_GPU();
+#if CUTRACE_HAS_CUDA
+  const Scene s = mixed_scene();
+  const auto rays = rays_into(s, 2048, 21);
+  std::vector<Hit> hits(rays.size());
+  std::vector<uint8_t> occ(rays.size());
+  const AccelKind kinds[] = {AccelKind::Brute, AccelKind::Grid, AccelKind::HGrid, AccelKind::Bvh, AccelKind::BvhStackless,
+                             AccelKind::KdTree, AccelKind::Cwbvh};
+  auto cycle = [&](int i) {
+    TraceOptions opt;
+    opt.device = DeviceKind::Cuda;
+    opt.accel = kinds[i % 7];
+    if (opt.accel == AccelKind::Bvh) opt.kernel = TraceKernel(i % 3);  // megakernel, persistent, wavefront
+    Tracer gpu(s, opt);
+    gpu.closest_hit(rays.data(), rays.size(), hits.data());
+    gpu.any_hit(rays.data(), rays.size(), occ.data());
+  };
+  for (int i = 0; i < 21; ++i) cycle(i);  // first use of every kernel (module loading) before the baseline
+  cuda::check(cudaDeviceSynchronize(), "sync");
+  const size_t before = device_free_bytes();
+  for (int i = 0; i < 1000; ++i) cycle(i);
+  cuda::check(cudaDeviceSynchronize(), "sync");
+  const size_t after = device_free_bytes();
+  EXPECT_EQ(after, before) << "device memory free before " << before << " after 1000 cycles " << after;
+#endif
+}
+
+TEST(Gpu, SceneLargerThanFreeMemoryFailsCleanlyAndASmallerOneWorks) {
+  REQUIRE_GPU();
+#if CUTRACE_HAS_CUDA
+  // take all but 256 MiB of the device, then ask for a scene whose primitives alone need 288 MB
+  const size_t keep = size_t(256) << 20;
+  const size_t free0 = device_free_bytes();
+  ASSERT_GT(free0, keep + (size_t(64) << 20));
+  cuda::DeviceBuffer<char> hog(free0 - keep, "test: occupying the device");
+  const Scene big = make_quad_grid(1733, 100.f);  // 6.0M triangles
+  ASSERT_GT(big.num_triangles() * sizeof(PackedPrim), keep);
+  const size_t free1 = device_free_bytes();
+  for (AccelKind kind : {AccelKind::Brute, AccelKind::Bvh}) {
+    TraceOptions opt;
+    opt.device = DeviceKind::Cuda;
+    opt.accel = kind;
+    try {
+      Tracer gpu(big, opt);
+      FAIL() << "expected OutOfMemoryError for " << to_string(kind);
+    } catch (const OutOfMemoryError& e) {
+      EXPECT_GT(e.needed_bytes, 0u);
+      EXPECT_GT(e.free_bytes, 0u);
+      EXPECT_LT(e.free_bytes, keep + (size_t(16) << 20));
+      EXPECT_NE(std::string(e.what()).find("bytes free"), std::string::npos) << e.what();
+    }
+    EXPECT_EQ(device_free_bytes(), free1) << "a failed build kept device memory (" << to_string(kind) << ")";
+  }
+  // a smaller scene works in the same process, with the same memory pressure
+  const Scene s = mixed_scene();
+  TraceOptions opt;
+  opt.device = DeviceKind::Cuda;
+  opt.accel = AccelKind::Bvh;
+  {
+    Tracer gpu(s, opt);
+    const auto rays = rays_into(s, 1000, 5);
+    std::vector<Hit> hits(rays.size());
+    gpu.closest_hit(rays.data(), rays.size(), hits.data());
+    size_t nhit = 0;
+    for (const Hit& h : hits) nhit += h.valid();
+    EXPECT_GT(nhit, 0u);
+    // a query larger than free memory fails the same way, and the tracer still works afterwards
+    const std::vector<Ray> many(size_t(12) << 20, rays[0]);  // 384 MB of rays
+    std::vector<Hit> many_hits(many.size());
+    EXPECT_THROW(gpu.closest_hit(many.data(), many.size(), many_hits.data()), OutOfMemoryError);
+    gpu.closest_hit(rays.data(), rays.size(), hits.data());
+    size_t nhit2 = 0;
+    for (const Hit& h : hits) nhit2 += h.valid();
+    EXPECT_EQ(nhit2, nhit);
+  }
+  EXPECT_EQ(device_free_bytes(), free1) << "the small scene's tracer did not free everything";
+#endif
+}

@@ -109,6 +109,37 @@ TEST_P(AccelOracle, EveryStructureMatchesBruteForce) {
     EXPECT_EQ(bad, 0u) << to_string(kind) << " on " << c.scene;
     EXPECT_EQ(bad_occ, 0u) << to_string(kind) << " any-hit on " << c.scene;
   }
+  // the kernel organisations run the same traversal: the wavefront stages (bvh) give the same hits
+  for (TraceKernel kernel : {TraceKernel::Persistent, TraceKernel::Wavefront}) {
+    TraceOptions opt;
+    opt.accel = AccelKind::Bvh;
+    opt.kernel = kernel;
+    Tracer tracer(s, opt);
+    std::vector<Hit> hits(rays.size());
+    std::vector<uint8_t> occ(rays.size());
+    tracer.closest_hit(rays.data(), rays.size(), hits.data());
+    tracer.any_hit(rays.data(), rays.size(), occ.data());
+    size_t bad = 0, bad_occ = 0;
+    for (size_t i = 0; i < rays.size(); ++i) {
+      bad += !test::same_closest_hit(hits[i], ref[i]);
+      bad_occ += occ[i] != ref_occ[i];
+    }
+    EXPECT_EQ(bad, 0u) << to_string(kernel) << " on " << c.scene;
+    EXPECT_EQ(bad_occ, 0u) << to_string(kernel) << " any-hit on " << c.scene;
+  }
+}
+
+TEST(TraceKernels, WavefrontIsBvhOnlyAndNotForBruteForce) {
+  const Scene s = make_icosphere(Vec3f(0.f), 1.f, 2);
+  TraceOptions opt;
+  opt.kernel = TraceKernel::Wavefront;
+  opt.accel = AccelKind::Grid;
+  EXPECT_THROW(Tracer(s, opt), Error);
+  opt.accel = AccelKind::Brute;
+  EXPECT_THROW(Tracer(s, opt), Error);
+  EXPECT_EQ(parse_trace_kernel("wavefront"), TraceKernel::Wavefront);
+  EXPECT_STREQ(to_string(TraceKernel::Persistent), "persistent");
+  EXPECT_THROW(parse_trace_kernel("fast"), Error);
 }
 
 INSTANTIATE_TEST_SUITE_P(

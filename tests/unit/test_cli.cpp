@@ -181,3 +181,24 @@ TEST(Cli, BenchTinyRunWritesValidatedRecords) {
   EXPECT_EQ(n, 8u);  // 2 structures × 4 ray kinds
   fs::remove_all(d);
 }
+
+TEST(Cli, HostOutOfMemoryIsAClearErrorWithNothingWritten) {
+  // 150 MB of address space cannot hold the Dragon's 871k triangles and their BVH build
+  const std::string dragon = cutrace::test::scene_path("dragon.ply");
+  if (!fs::exists(dragon)) GTEST_SKIP() << "no " << dragon;
+  const fs::path d = temp_dir("hostoom");
+  const fs::path out = d / "dragon.png";
+  const std::string cmd = "ulimit -v 150000 && " + std::string(CUTRACE_CLI_PATH) + " render " + dragon + " -o " + out.string() +
+                          " --device cpu --width 64 --height 64 --threads 2 -q 2>&1";
+  FILE* p = popen(("sh -c '" + cmd + "'").c_str(), "r");
+  ASSERT_NE(p, nullptr);
+  std::string output;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) output.append(buf.data(), n);
+  const int status = pclose(p);
+  ASSERT_TRUE(WIFEXITED(status)) << output;  // no crash, no signal
+  EXPECT_EQ(WEXITSTATUS(status), 3) << output;
+  EXPECT_NE(output.find("out of host memory"), std::string::npos) << output;
+  EXPECT_FALSE(has_files(d)) << "a failed render left a file";
+}

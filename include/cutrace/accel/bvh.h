@@ -43,7 +43,10 @@ struct BvhView {
   CT_HDI void relocate(const uint8_t* base) { relocate_pointer(nodes, base); }
 };
 
-/// Stack traversal, near child first.
+/// Stack traversal, near child first. The node being visited is carried in registers: the two
+/// child nodes are loaded together (one round of two 32-byte loads per step, as with the 64-byte
+/// "both child boxes in the parent" layout of Aila & Laine 2009) and the near one becomes the
+/// current node without being loaded again; only a popped node is reloaded.
 struct Bvh {
   using View = BvhView;
   template <bool AnyHit, class Leaf>
@@ -52,7 +55,8 @@ struct Bvh {
     const BoxRay br(ray);
     float t0, t1;
     leaf.count_node();
-    if (!intersect_box(v.nodes[0].box(), br, ray.tmin, hit.t, &t0, &t1)) return;
+    BvhNode n = v.nodes[0];
+    if (!intersect_box(n.box(), br, ray.tmin, hit.t, &t0, &t1)) return;
     struct Entry {
       uint32_t node;
       float t;
@@ -61,24 +65,26 @@ struct Bvh {
     uint32_t sp = 0;
     uint32_t node = 0;
     for (;;) {
-      const BvhNode n = v.nodes[node];
       if (n.is_leaf()) {
         if (leaf.range(n.a, n.a + n.count(), hit) && AnyHit) return;
       } else {
         const uint32_t l = node + 1, r = n.a;
+        const BvhNode nl = v.nodes[l], nr = v.nodes[r];
         float tl0, tl1, tr0, tr1;
         leaf.count_node();
         leaf.count_node();
-        const bool hl = intersect_box(v.nodes[l].box(), br, ray.tmin, hit.t, &tl0, &tl1);
-        const bool hr = intersect_box(v.nodes[r].box(), br, ray.tmin, hit.t, &tr0, &tr1);
+        const bool hl = intersect_box(nl.box(), br, ray.tmin, hit.t, &tl0, &tl1);
+        const bool hr = intersect_box(nr.box(), br, ray.tmin, hit.t, &tr0, &tr1);
         if (hl && hr) {
           const bool left_first = tl0 <= tr0;
           stack[sp++] = Entry{left_first ? r : l, left_first ? tr0 : tl0};
           node = left_first ? l : r;
+          n = left_first ? nl : nr;
           continue;
         }
         if (hl || hr) {
           node = hl ? l : r;
+          n = hl ? nl : nr;
           continue;
         }
       }
@@ -91,6 +97,7 @@ struct Bvh {
           break;
         }
       }
+      n = v.nodes[node];
     }
   }
 };

@@ -10,7 +10,11 @@
 ///   leaf.list(ids, n, hit)          // primitives ids[0..n) (structures whose leaves share primitives)
 ///   leaf.count_node()               // once per node or cell visited
 /// Each returns true when something was hit; with AnyHit the traversal stops at the first true.
-/// Counting is a template flag of the leaf: with Stats = false it compiles to nothing.
+/// Counting is a template flag of the leaf: with Stats = false it compiles to nothing. With Stats
+/// on the GPU, the leaf also reads the SM clock around every leaf call and trace_ray around the
+/// whole traversal, so a query can tell the share of its time spent intersecting primitives (the
+/// lecture's traversal-vs-intersection charts). The cycles are per thread: a thread waiting on
+/// diverged lanes of its warp counts those cycles wherever it waits. On the host they stay 0.
 
 #include <cstdint>
 
@@ -20,9 +24,20 @@ namespace cutrace {
 
 /// Per-ray work counters (the lecture's "where is the bottleneck" question).
 struct TraversalStats {
-  uint32_t nodes = 0;  ///< nodes or cells visited
-  uint32_t prims = 0;  ///< primitive intersection tests
+  uint32_t nodes = 0;         ///< nodes or cells visited
+  uint32_t prims = 0;         ///< primitive intersection tests
+  uint32_t leaf_cycles = 0;   ///< GPU only: SM cycles inside leaf calls (primitive tests)
+  uint32_t total_cycles = 0;  ///< GPU only: SM cycles of the whole traversal
 };
+
+/// SM clock (cycles) on the device, 0 on the host.
+CT_HDI uint64_t device_clock() {
+#if CT_DEVICE_CODE
+  return uint64_t(clock64());
+#else
+  return 0;
+#endif
+}
 
 template <TriangleAlgo A, bool AnyHit, bool Stats>
 struct PrimLeaf {
@@ -43,23 +58,27 @@ struct PrimLeaf {
     return false;
   }
   CT_HDI bool range(uint32_t begin, uint32_t end, Hit& hit) {
+    const uint64_t c0 = Stats ? device_clock() : 0;
     bool found = false;
     for (uint32_t i = begin; i < end; ++i) {
       if (test(prims[i], hit)) {
         found = true;
-        if (AnyHit) return true;
+        if (AnyHit) break;
       }
     }
+    if (Stats) stats.leaf_cycles += uint32_t(device_clock() - c0);
     return found;
   }
   CT_HDI bool list(const uint32_t* ids, uint32_t n, Hit& hit) {
+    const uint64_t c0 = Stats ? device_clock() : 0;
     bool found = false;
     for (uint32_t k = 0; k < n; ++k) {
       if (test(prims[ids[k]], hit)) {
         found = true;
-        if (AnyHit) return true;
+        if (AnyHit) break;
       }
     }
+    if (Stats) stats.leaf_cycles += uint32_t(device_clock() - c0);
     return found;
   }
   CT_HDI void count_node() {
@@ -76,10 +95,12 @@ CT_HDI Hit trace_ray(const typename Accel::View& view, const PackedPrim* prims, 
     if (Stats && stats) *stats = TraversalStats{};
     return hit;
   }
+  const uint64_t c0 = Stats ? device_clock() : 0;
   hit.t = ray.tmax;
   PrimLeaf<A, AnyHit, Stats> leaf(prims, ray);
   Accel::template traverse<AnyHit>(view, ray, leaf, hit);
   if (!hit.valid()) hit.t = INFINITY;
+  if (Stats) leaf.stats.total_cycles = uint32_t(device_clock() - c0);
   if (Stats && stats) *stats = leaf.stats;
   return hit;
 }

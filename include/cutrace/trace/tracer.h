@@ -31,6 +31,17 @@ enum class DeviceKind : uint8_t { Cpu, Cuda };
 ///   over the block picks the nearest hit ("общий луч, свой треугольник").
 enum class BruteMapping : uint8_t { RayPerThread = 0, SharedTriangles = 1, RayPerBlock = 2 };
 
+/// How a query is organised into kernels (the lecture's "архитектура рейтрейсера"; structures other
+/// than brute force):
+/// - Megakernel: one kernel per query, one thread per ray, traversal and intersection together;
+/// - Persistent: the same per-ray code in a grid sized to fill the GPU once, each warp fetching the
+///   next 32 rays from a global counter until none are left (Aila & Laine 2009);
+/// - Wavefront: traversal and intersection split into two kernels with ray queues between them; a
+///   ray's traversal state (stack) lives in global memory between launches. BVH only (`bvh`).
+/// On the CPU, Megakernel and Persistent are the same loop (worker threads always fetch ray
+/// chunks dynamically) and Wavefront runs the same two stages over the batch in turn.
+enum class TraceKernel : uint8_t { Megakernel = 0, Persistent = 1, Wavefront = 2 };
+
 struct TraceOptions {
   DeviceKind device = DeviceKind::Cpu;
   AccelKind accel = AccelKind::Brute;  ///< acceleration structure
@@ -39,17 +50,21 @@ struct TraceOptions {
   /// them for another is an error.
   TriangleAlgo triangle = TriangleAlgo::Watertight;
   BruteMapping mapping = BruteMapping::RayPerThread;
+  TraceKernel kernel = TraceKernel::Megakernel;  ///< kernel organisation (not brute force)
   uint32_t threads = 0;  ///< CPU worker threads; 0 = all hardware threads
 };
 
 const char* to_string(DeviceKind d);
 const char* to_string(TriangleAlgo a);
 const char* to_string(BruteMapping m);
+const char* to_string(TraceKernel k);
 /// Parse "cpu"/"cuda", "lecture"/"moller-trumbore"/"watertight", "ray-per-thread"/
 /// "shared-triangles"/"ray-per-block"; throw cutrace::Error listing the choices otherwise.
 DeviceKind parse_device(const std::string& s);
 TriangleAlgo parse_triangle_algo(const std::string& s);
 BruteMapping parse_mapping(const std::string& s);
+/// "megakernel", "persistent", "wavefront".
+TraceKernel parse_trace_kernel(const std::string& s);
 
 /// Whether a CUDA device can be used; when not, `reason` says why (no driver, no device, build
 /// without CUDA, …).

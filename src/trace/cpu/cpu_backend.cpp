@@ -2,6 +2,7 @@
 #include <chrono>
 #include <vector>
 
+#include "cutrace/accel/bvh_wavefront.h"
 #include "cutrace/core/error.h"
 #include "cutrace/trace/dispatch.h"
 #include "trace/backend.h"
@@ -20,6 +21,11 @@ class CpuBackend final : public Backend {
              TraceTiming& timing) override {
     const auto t0 = std::chrono::steady_clock::now();
     const PackedPrim* prims = built_.prims.data();
+    if (opt_.kernel == TraceKernel::Wavefront && !stats) {
+      trace_wavefront(any_hit, rays, n, hits, occ);
+      timing.trace_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      return;
+    }
     dispatch_accel(built_.kind, [&](auto accel_tag) {
       using Accel = typename decltype(accel_tag)::type;
       const typename Accel::View view = built_.view_as<typename Accel::View>(built_.blob.data());
@@ -53,6 +59,68 @@ class CpuBackend final : public Backend {
   KernelInfo kernel_info(bool) const override { return KernelInfo{}; }
 
  private:
+  /// The wavefront organisation on the host: the traversal stage over every active ray, then the
+  /// intersection stage over the rays that reached a leaf, until no ray is active (bvh only).
+  void trace_wavefront(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ) const {
+    if (n > 0xFFFFFFFFull) throw Error("at most 2^32-1 rays per call");
+    const BvhView view = built_.view_as<BvhView>(built_.blob.data());
+    const PackedPrim* prims = built_.prims.data();
+    const uint32_t entries = wavefront_stack_entries(built_.stats.depth);
+    std::vector<uint32_t> node(n, kWavefrontStart), sp(n, 0), leaf(n), stack_nodes(size_t(entries) * n);
+    std::vector<float> stack_ts(size_t(entries) * n);
+    const WavefrontStack stack{stack_nodes.data(), stack_ts.data(), uint32_t(n)};
+    std::vector<Hit> run(n);
+    std::vector<uint32_t> active, queue(n);
+    active.reserve(n);
+    for (size_t i = 0; i < n; ++i) {
+      run[i] = miss_hit();
+      if (ray_is_valid(rays[i])) {
+        run[i].t = rays[i].tmax;
+        active.push_back(uint32_t(i));
+      } else if (any_hit) {
+        occ[i] = 0;
+      } else {
+        hits[i] = miss_hit();
+      }
+    }
+    auto finish = [&](uint32_t r) {
+      if (any_hit) {
+        occ[r] = 0;
+      } else {
+        Hit h = run[r];
+        if (!h.valid()) h.t = INFINITY;
+        hits[r] = h;
+      }
+    };
+    while (!active.empty()) {
+      std::atomic<size_t> queued{0};
+      parallel_for(active.size(), kRayGrain, opt_.threads, [&](size_t b, size_t e) {
+        for (size_t k = b; k < e; ++k) {
+          const uint32_t r = active[k];
+          if (bvh_wavefront_traverse(view, rays[r], run[r].t, r, node[r], sp[r], stack, &leaf[r])) queue[queued++] = r;
+          else finish(r);
+        }
+      });
+      std::atomic<size_t> kept{0};
+      parallel_for(queued.load(), kRayGrain, opt_.threads, [&](size_t b, size_t e) {
+        for (size_t k = b; k < e; ++k) {
+          const uint32_t r = queue[k];
+          if (any_hit) {
+            Hit h = run[r];
+            if (bvh_wavefront_intersect<true>(view, prims, rays[r], leaf[r], h)) {
+              occ[r] = 1;
+              continue;
+            }
+          } else {
+            bvh_wavefront_intersect<false>(view, prims, rays[r], leaf[r], run[r]);
+          }
+          active[kept++] = r;
+        }
+      });
+      active.resize(kept.load());
+    }
+  }
+
   TraceOptions opt_;
   BuiltAccel built_;
 };

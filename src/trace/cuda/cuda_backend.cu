@@ -2,10 +2,12 @@
 // device entry points, kernel timing with events.
 #include <algorithm>
 
+#include "cutrace/accel/bvh_wavefront.h"
 #include "cutrace/trace/dispatch.h"
 #include "trace/backend.h"
 #include "trace/cuda/cuda_util.h"
 #include "trace/cuda/launch.h"
+#include "trace/cuda/wavefront.h"
 
 namespace cutrace {
 namespace {
@@ -23,6 +25,7 @@ class CudaBackend final : public Backend {
     int sms = 0;
     cuda::check(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, 0), "cudaDeviceGetAttribute");
     persistent_blocks_ = uint32_t(sms) * 16u;
+    counter_.allocate(1, "ray fetch counter");
   }
 
   void trace(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, TraversalStats* stats,
@@ -48,7 +51,7 @@ class CudaBackend final : public Backend {
     if (n > 0xFFFFFFFFull) throw Error("at most 2^32-1 rays per call");
     const cudaStream_t s = static_cast<cudaStream_t>(stream);
     const cuda::LaunchArgs args{prims_.get(), uint32_t(built_.prims.size()), d_rays, uint32_t(n),
-                                any_hit ? nullptr : d_hits, any_hit ? d_occ : nullptr, d_stats, s};
+                                any_hit ? nullptr : d_hits, any_hit ? d_occ : nullptr, d_stats, s, opt_.kernel, counter_.get()};
     cuda::EventTimer timer;
     timer.start(s);
     launch(args, nullptr);
@@ -59,7 +62,8 @@ class CudaBackend final : public Backend {
   KernelInfo kernel_info(bool any_hit) const override {
     KernelInfo info;
     const cuda::LaunchArgs args{prims_.get(), uint32_t(built_.prims.size()), nullptr, 0, nullptr,
-                                any_hit ? reinterpret_cast<uint8_t*>(1) : nullptr, nullptr, nullptr};  // occ set: any-hit
+                                any_hit ? reinterpret_cast<uint8_t*>(1) : nullptr, nullptr, nullptr,  // occ set: any-hit
+                                opt_.kernel, nullptr};
     launch(args, &info);
     return info;
   }
@@ -71,6 +75,9 @@ class CudaBackend final : public Backend {
   /// Launches the query's kernel, or with `info` describes it.
   void launch(const cuda::LaunchArgs& args, KernelInfo* info) const {
     if (built_.kind == AccelKind::Brute) return cuda::launch_brute(opt_.mapping, opt_.triangle, args, persistent_blocks_, info);
+    if (opt_.kernel == TraceKernel::Wavefront && !args.stats)  // statistics: counted by the megakernel
+      return cuda::launch_bvh_wavefront(built_.view_as<BvhView>(reinterpret_cast<const uint8_t*>(blob_.get())), args,
+                                        wavefront_, wavefront_stack_entries(built_.stats.depth), info);
     dispatch_accel(built_.kind, [&](auto tag) {
       using Accel = typename decltype(tag)::type;
       if constexpr (!std::is_same<Accel, BruteForceAccel>::value)
@@ -86,6 +93,8 @@ class CudaBackend final : public Backend {
   DeviceBuffer<Hit> d_hits_;
   DeviceBuffer<uint8_t> d_occ_;
   DeviceBuffer<TraversalStats> d_stats_;
+  DeviceBuffer<uint32_t> counter_;
+  mutable cuda::WavefrontBuffers wavefront_;
   uint32_t persistent_blocks_ = 0;
 };
 

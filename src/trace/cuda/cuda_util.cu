@@ -1,4 +1,5 @@
 // CUDA helpers: error checks, device discovery, allocation with out-of-memory reports.
+#include <algorithm>
 #include <string>
 
 #include "cutrace/trace/tracer.h"
@@ -51,6 +52,13 @@ double EventTimer::stop(cudaStream_t s) {
   float ms = 0.f;
   check(cudaEventElapsedTime(&ms, begin_, end_), "cudaEventElapsedTime");
   return ms;
+}
+
+uint32_t resident_blocks(const void* kernel, int block) {
+  int blocks_per_sm = 0, sms = 0;
+  check(cudaOccupancyMaxActiveBlocksPerMultiprocessor(&blocks_per_sm, kernel, block, 0), "cudaOccupancyMaxActiveBlocksPerMultiprocessor");
+  check(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, 0), "cudaDeviceGetAttribute");
+  return uint32_t(std::max(1, blocks_per_sm) * std::max(1, sms));
 }
 
 void describe_kernel(const void* kernel, int block, const char* name, KernelInfo* info) {

@@ -17,14 +17,20 @@ struct LaunchArgs {
   uint8_t* occ;
   TraversalStats* stats;  ///< per-ray counters, or null
   cudaStream_t stream;
+  TraceKernel kernel = TraceKernel::Megakernel;  ///< kernel organisation (statistics: always megakernel)
+  uint32_t* counter = nullptr;                   ///< persistent kernels: one device word (the ray fetch counter)
 };
+
+/// Blocks of `block` threads that fill the GPU once with `kernel` (SMs × resident blocks per SM).
+uint32_t resident_blocks(const void* kernel, int block);
 
 /// The lecture's three brute-force mappings (brute_force_launch.cu), any triangle test. With
 /// `info`, nothing is launched: the kernel that would be is described instead.
 void launch_brute(BruteMapping mapping, TriangleAlgo algo, const LaunchArgs& a, uint32_t persistent_blocks,
                   KernelInfo* info = nullptr);
 
-/// One thread per ray through structure Accel's traversal (watertight test). Instantiated in the
+/// Structure Accel's traversal (watertight test), one thread per ray: a thread per ray of the
+/// batch (megakernel), or persistent threads fetching rays (a.kernel, a.counter). Instantiated in the
 /// structure's own .cu file (trace_<structure>.cu). With `info`, describes instead of launching.
 template <class Accel>
 void launch_accel(const typename Accel::View& view, const LaunchArgs& a, KernelInfo* info = nullptr);
