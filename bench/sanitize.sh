@@ -25,7 +25,7 @@ for tool in memcheck racecheck initcheck synccheck; do
   extra=()
   [ "$tool" = memcheck ] && extra=(--leak-check full)
   start=$(date +%s)
-  "$CS" --tool "$tool" "${extra[@]}" --error-exitcode 17 "$BIN/cutrace_gpu_tests" --gtest_filter="$FILTER" > "$OUT/sanitize_$tool.log" 2>&1
+  timeout "${SANITIZE_TIMEOUT:-600}" "$CS" --tool "$tool" "${extra[@]}" --error-exitcode 17 "$BIN/cutrace_gpu_tests" --gtest_filter="$FILTER" > "$OUT/sanitize_$tool.log" 2>&1
   rc=$?
   secs=$(( $(date +%s) - start ))
   summary=$(grep -E "ERROR SUMMARY|RACECHECK SUMMARY|LEAK SUMMARY" "$OUT/sanitize_$tool.log" | tail -2 | tr '\n' ' ')
