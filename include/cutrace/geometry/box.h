@@ -21,11 +21,15 @@ namespace cutrace {
 /// 1 + 2·γ(3) with γ(n) = nε/(1 - nε), ε = 2^-24 (Ize 2013, pbrt-v3 §3.9).
 constexpr float kSlabFarScale = 1.0000003576278687f;
 
-/// Per-ray data for box tests: origin and reciprocal direction (±inf for zero components).
+/// Per-ray data for box tests: origin, reciprocal direction (±inf for zero components), and the
+/// reciprocal scaled by kSlabFarScale for the far planes. Scaling the reciprocal once per ray
+/// instead of every far distance keeps the same number of roundings in the far distance (three
+/// beside the shared 1/d), so the Ize bound holds unchanged, and saves a multiply per slab.
 struct BoxRay {
-  Vec3f org, inv;
+  Vec3f org, inv, inv_far;
   CT_HDI explicit BoxRay(const Ray& r)
-      : org(r.org), inv(1.f / r.dir.x, 1.f / r.dir.y, 1.f / r.dir.z) {}
+      : org(r.org), inv(1.f / r.dir.x, 1.f / r.dir.y, 1.f / r.dir.z),
+        inv_far(inv.x * kSlabFarScale, inv.y * kSlabFarScale, inv.z * kSlabFarScale) {}
 };
 
 /// Entry/exit parameters of the ray in `b`, clipped to [tmin, tmax]; true when t_enter <= t_exit.
@@ -33,10 +37,9 @@ CT_HDI bool intersect_box(const Aabb& b, const BoxRay& r, float tmin, float tmax
                           float* t_exit) {
   float t0 = tmin, t1 = tmax;
   for (int a = 0; a < 3; ++a) {
-    float tn = (b.lo[a] - r.org[a]) * r.inv[a];
-    float tf = (b.hi[a] - r.org[a]) * r.inv[a];
-    if (r.inv[a] < 0.f) { const float tmp = tn; tn = tf; tf = tmp; }
-    tf *= kSlabFarScale;
+    const bool neg = r.inv[a] < 0.f;  // near plane: hi when the ray runs toward −a
+    const float tn = ((neg ? b.hi[a] : b.lo[a]) - r.org[a]) * r.inv[a];
+    const float tf = ((neg ? b.lo[a] : b.hi[a]) - r.org[a]) * r.inv_far[a];
     t0 = fmaxf(tn, t0);  // NaN (0·inf) leaves t0 as it was
     t1 = fminf(tf, t1);
   }
