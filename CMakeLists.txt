@@ -40,7 +40,7 @@ add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off>)
 
 # ---- the library: core headers + host code + (optionally) CUDA kernels
 file(GLOB CUTRACE_SOURCES CONFIGURE_DEPENDS
-     src/scene/*.cpp src/build/*.cpp src/trace/*.cpp src/trace/cpu/*.cpp src/render/*.cpp)
+     src/core/*.cpp src/scene/*.cpp src/build/*.cpp src/trace/*.cpp src/trace/cpu/*.cpp src/render/*.cpp)
 if(CUTRACE_HAS_CUDA)
   file(GLOB CUTRACE_CUDA_SOURCES CONFIGURE_DEPENDS src/trace/cuda/*.cu src/render/*.cu)
   list(APPEND CUTRACE_SOURCES ${CUTRACE_CUDA_SOURCES})

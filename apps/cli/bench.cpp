@@ -9,12 +9,13 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <thread>
+#include <set>
 
 #include "cutrace/core/error.h"
 #include "cutrace/core/rng.h"
 #include "cutrace/render/ray_kinds.h"
 #include "cutrace/scene/loaders.h"
+#include "cutrace/trace/ray_io.h"
 #include "cutrace/trace/tracer.h"
 
 #ifndef CUTRACE_GIT_COMMIT
@@ -52,18 +53,6 @@ std::vector<std::string> split(const std::string& s) {
     b = e + 1;
   }
   return out;
-}
-
-std::string cpu_description(unsigned threads) {
-  std::ifstream f("/proc/cpuinfo");
-  std::string line, model = "unknown CPU";
-  while (std::getline(f, line))
-    if (line.rfind("model name", 0) == 0) {
-      model = line.substr(line.find(':') + 2);
-      break;
-    }
-  const unsigned n = threads ? threads : std::max(1u, std::thread::hardware_concurrency());
-  return model + ", " + std::to_string(n) + " threads";
 }
 
 std::string utc_now() {
@@ -177,7 +166,10 @@ int run_bench(const BenchOptions& o) {
     out_path = std::filesystem::path("bench/results") / ("bench-" + std::string(to_string(device)) + "-" + stamp + ".jsonl");
   }
   if (out_path.has_parent_path()) std::filesystem::create_directories(out_path.parent_path());
+  const std::filesystem::path save_dir = o.save_rays;
+  if (!save_dir.empty()) std::filesystem::create_directories(save_dir);
   std::vector<nlohmann::json> records;
+  std::set<std::string> saved_rays;
   int failures = 0;
 
   for (const View& view : views) {
@@ -208,6 +200,7 @@ int run_bench(const BenchOptions& o) {
           tracer.closest_hit(primary.data(), primary.size(), primary_hits.data());
         }
         const std::vector<Ray> rays = make_rays(kind, view, scene, primary, primary_hits, tris);
+        const std::string digest = rays_digest(rays.data(), rays.size());
         const bool any = ray_kind_is_any_hit(kind);
         std::vector<Hit> hits(any ? 0 : rays.size());
         std::vector<uint8_t> occ(any ? rays.size() : 0);
@@ -269,6 +262,21 @@ int run_bench(const BenchOptions& o) {
           rec["kernel"] = {{"name", k.name}, {"registers", k.registers}, {"local_bytes", k.local_bytes},
                            {"shared_bytes", k.shared_bytes}, {"block_threads", k.block_threads},
                            {"active_warps_per_sm", k.active_warps_per_sm}, {"max_warps_per_sm", k.max_warps_per_sm}};
+        }
+        rec["rays_digest"] = digest;
+        if (!save_dir.empty()) {
+          // the rays once per scene and kind (every structure traces the same ones), the answers per structure
+          const std::string stem = view.name + "-" + kind_name(kind);
+          const std::filesystem::path rays_file = save_dir / (stem + ".rays");
+          if (saved_rays.insert(rays_file.string()).second) write_rays(rays_file.string(), rays.data(), rays.size());
+          const std::string tag = accel == AccelKind::Brute && device == DeviceKind::Cuda
+                                      ? std::string("brute-") + to_string(mapping)
+                                      : std::string(to_string(accel));
+          const std::filesystem::path answer = save_dir / (stem + "-" + tag + (any ? ".occ" : ".hits"));
+          if (any) write_occlusion(answer.string(), occ.data(), occ.size());
+          else write_hits(answer.string(), hits.data(), hits.size());
+          rec["rays_file"] = rays_file.filename().string();
+          rec["hits_file"] = answer.filename().string();
         }
         rec["validated_rays"] = checked;
         rec["validation"] = bad == 0 ? "ok" : "FAILED";

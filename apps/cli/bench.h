@@ -20,6 +20,10 @@ struct BenchOptions {
   unsigned threads = 0;
   std::string out;         ///< result file (JSON lines); default bench/results/bench-<device>-<date>.jsonl
   std::string commit;      ///< overrides the commit baked in at configure time
+  /// When set, a folder that receives the rays each kind traced (`<scene>-<kind>.rays`) and each
+  /// structure's answers (`<scene>-<kind>-<accel>.hits`, or `.occ` for any-hit kinds), in the raw
+  /// formats of docs/raw_rays.md, so other engines can be measured and checked on the same rays.
+  std::string save_rays;
 };
 
 /// Runs the benchmark, prints a table, writes the records. Returns 0, or 4 when a validation failed.

@@ -1,12 +1,7 @@
 // Image output (host only): PNG through stb_image_write / stb_image, EXR through tinyexr, both
-// encoded in memory and then written atomically (temporary file in the target folder + rename).
+// encoded in memory and then written atomically (core/file_io.h: temporary file + rename).
 
-#include <fcntl.h>
-#include <unistd.h>
-
-#include <atomic>
 #include <cctype>
-#include <cerrno>
 #include <climits>
 #include <cmath>
 #include <cstdlib>
@@ -16,6 +11,7 @@
 #include <vector>
 
 #include "cutrace/core/error.h"
+#include "cutrace/core/file_io.h"
 #include "cutrace/render/image.h"
 
 // The codecs are private to this translation unit: static functions, no stdio (files are read and
@@ -54,72 +50,10 @@ ImageFormat format_of(const std::string& path) {
 
 [[noreturn]] void fail(const std::string& path, const std::string& reason) { throw Error(path + ": " + reason); }
 
-std::string errno_text() { return std::strerror(errno); }
-
 /// sRGB-encoded 8-bit value → linear (IEC 61966-2-1), the inverse of linear_to_srgb8.
 float srgb8_to_linear(uint8_t v) {
   const float c = static_cast<float>(v) / 255.f;
   return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
-}
-
-/// Writes all of `size` bytes to `fd`; false (errno set) on failure.
-bool write_all(int fd, const unsigned char* data, size_t size) {
-  while (size > 0) {
-    const ssize_t n = ::write(fd, data, size);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      return false;
-    }
-    data += n;
-    size -= static_cast<size_t>(n);
-  }
-  return true;
-}
-
-/// Writes `bytes` to `path` through `<dir>/.<name>.tmp.<pid>.<counter>` + rename, so readers see
-/// either the old file or the complete new one; the temporary file is removed on any failure.
-void write_file_atomic(const std::string& path, const std::vector<unsigned char>& bytes) {
-  static std::atomic<uint64_t> counter{0};
-  const std::filesystem::path target(path);
-  const std::filesystem::path dir = target.has_parent_path() ? target.parent_path() : ".";
-  const std::string tmp = (dir / ("." + target.filename().string() + ".tmp." + std::to_string(::getpid()) +
-                                  "." + std::to_string(counter++)))
-                              .string();
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
-  if (fd < 0) fail(path, "cannot create temporary file " + tmp + ": " + errno_text());
-  const bool written = write_all(fd, bytes.data(), bytes.size()) && ::fsync(fd) == 0;
-  const std::string write_error = written ? std::string() : errno_text();
-  const bool closed = ::close(fd) == 0;
-  const std::string close_error = closed ? std::string() : errno_text();
-  if (!written || !closed) {
-    ::unlink(tmp.c_str());
-    fail(path, "cannot write " + tmp + ": " + (written ? close_error : write_error));
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string reason = errno_text();
-    ::unlink(tmp.c_str());
-    fail(path, "cannot rename " + tmp + " to it: " + reason);
-  }
-}
-
-std::vector<unsigned char> read_file(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) fail(path, "cannot open: " + errno_text());
-  std::vector<unsigned char> bytes;
-  unsigned char chunk[1 << 16];
-  for (;;) {
-    const ssize_t n = ::read(fd, chunk, sizeof(chunk));
-    if (n == 0) break;
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      const std::string reason = errno_text();
-      ::close(fd);
-      fail(path, "cannot read: " + reason);
-    }
-    bytes.insert(bytes.end(), chunk, chunk + n);
-  }
-  ::close(fd);
-  return bytes;
 }
 
 void append_bytes(void* context, void* data, int size) {
@@ -212,7 +146,7 @@ void write_image(const std::string& path, const Image& img) {
 }
 
 Image read_png(const std::string& path) {
-  const std::vector<unsigned char> bytes = read_file(path);
+  const std::vector<unsigned char> bytes = read_file_bytes(path);
   if (bytes.size() > static_cast<size_t>(INT_MAX)) fail(path, "file too large");
   int w = 0, h = 0, channels = 0;
   stbi_uc* data = stbi_load_from_memory(bytes.data(), static_cast<int>(bytes.size()), &w, &h, &channels, 3);
@@ -226,7 +160,7 @@ Image read_png(const std::string& path) {
 }
 
 Image read_exr(const std::string& path) {
-  const std::vector<unsigned char> bytes = read_file(path);
+  const std::vector<unsigned char> bytes = read_file_bytes(path);
   float* rgba = nullptr;
   int w = 0, h = 0;
   const char* err = nullptr;

@@ -1,6 +1,10 @@
 // cutrace::Tracer: picks the backend; names of the enums for the CLI and reports.
 #include "cutrace/trace/tracer.h"
 
+#include <algorithm>
+#include <fstream>
+#include <thread>
+
 #include "cutrace/core/error.h"
 #include "trace/backend.h"
 
@@ -22,6 +26,18 @@ const char* to_string(BruteMapping m) {
     case BruteMapping::RayPerThread: break;
   }
   return "ray-per-thread";
+}
+
+std::string cpu_description(unsigned threads) {
+  std::ifstream f("/proc/cpuinfo");
+  std::string line, model = "unknown CPU";
+  while (std::getline(f, line))
+    if (line.rfind("model name", 0) == 0) {
+      model = line.substr(line.find(':') + 2);
+      break;
+    }
+  const unsigned n = threads ? threads : std::max(1u, std::thread::hardware_concurrency());
+  return model + ", " + std::to_string(n) + " threads";
 }
 
 DeviceKind parse_device(const std::string& s) {

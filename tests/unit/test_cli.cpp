@@ -2,12 +2,20 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
+#include "cutrace/core/rng.h"
+#include "cutrace/render/camera.h"
+#include "cutrace/scene/loaders.h"
+#include "cutrace/trace/ray_io.h"
 #include "cutrace/trace/tracer.h"
 #include "test_util.h"
 #include <unistd.h>
@@ -45,7 +53,7 @@ bool has_files(const fs::path& d) { return fs::directory_iterator(d) != fs::dire
 }  // namespace
 
 TEST(Cli, HelpForEachCommand) {
-  for (const char* c : {"--help", "render --help", "info --help"}) {
+  for (const char* c : {"--help", "render --help", "info --help", "bench --help", "trace --help"}) {
     const CliRun r = run_cli(c);
     EXPECT_EQ(r.code, 0) << c << "\n" << r.output;
     EXPECT_NE(r.output.find("Usage"), std::string::npos) << c;
@@ -179,5 +187,179 @@ TEST(Cli, BenchTinyRunWritesValidatedRecords) {
       EXPECT_NE(line.find(key), std::string::npos) << key << " in " << line;
   }
   EXPECT_EQ(n, 8u);  // 2 structures × 4 ray kinds
+  fs::remove_all(d);
+}
+
+namespace {
+
+std::vector<unsigned char> file_bytes(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  return std::vector<unsigned char>(std::istreambuf_iterator<char>(f), {});
+}
+
+/// The teapot's standard view as views.json gives it.
+cutrace::Camera teapot_camera() {
+  std::ifstream f(cutrace::test::scene_path("views.json"));
+  const auto v = nlohmann::json::parse(f).at("teapot");
+  auto vec = [&](const char* k) { return cutrace::Vec3f(v[k][0].get<float>(), v[k][1].get<float>(), v[k][2].get<float>()); };
+  return cutrace::Camera{vec("eye"), vec("target"), vec("up"), v["vfov"].get<float>()};
+}
+
+}  // namespace
+
+// `cutrace trace` returns exactly what the library's Tracer returns for the same rays and structure.
+TEST(Cli, TraceMatchesTheTracer) {
+  using namespace cutrace;
+  const fs::path d = temp_dir("trace");
+  const std::string scene_file = test::scene_path("teapot.ply");
+  const CameraFrame frame = make_camera_frame(teapot_camera(), 48, 32);
+  std::vector<Ray> rays;
+  for (uint32_t j = 0; j < 32; ++j)
+    for (uint32_t i = 0; i < 48; ++i) rays.push_back(primary_ray(frame, i, j));
+  Pcg32 rng(3);
+  for (int k = 0; k < 500; ++k) {  // rays from inside the teapot's box, bounded and not
+    auto f = [&] { return rng.next_float() * 2.f - 1.f; };
+    rays.push_back(Ray{Vec3f(f() * 40.f, 40.f + f() * 30.f, f() * 40.f), 0.f, normalize(Vec3f(f(), f(), f())),
+                       k % 2 ? INFINITY : 30.f});
+  }
+  write_rays((d / "in.rays").string(), rays.data(), rays.size());
+  const Scene scene = load_scene(scene_file);
+  for (const char* accel : {"bvh", "kdtree"}) {
+    TraceOptions opt;
+    opt.accel = parse_accel(accel);
+    Tracer tracer(scene, opt);
+    std::vector<Hit> want(rays.size());
+    tracer.closest_hit(rays.data(), rays.size(), want.data());
+    std::vector<uint8_t> want_occ(rays.size());
+    tracer.any_hit(rays.data(), rays.size(), want_occ.data());
+
+    const CliRun r = run_cli("trace " + scene_file + " --rays " + (d / "in.rays").string() + " --out " +
+                             (d / "out.hits").string() + " --device cpu --threads 2 --accel " + accel);
+    ASSERT_EQ(r.code, 0) << r.output;
+    for (const char* word : {"rays 2036", "hits", "mean t", "trace", "Mrays/s"})
+      EXPECT_NE(r.output.find(word), std::string::npos) << word << " in " << r.output;
+    const std::vector<Hit> got = read_hits((d / "out.hits").string());
+    ASSERT_EQ(got.size(), rays.size());
+    size_t nhit = 0;
+    for (size_t i = 0; i < rays.size(); ++i) {
+      EXPECT_EQ(got[i].prim, want[i].prim) << accel << " ray " << i;
+      EXPECT_EQ(got[i].t, want[i].t) << accel << " ray " << i;
+      EXPECT_EQ(got[i].u, want[i].u);
+      EXPECT_EQ(got[i].v, want[i].v);
+      nhit += want[i].valid();
+    }
+    EXPECT_NE(r.output.find("hits " + std::to_string(nhit) + " "), std::string::npos) << r.output;
+    EXPECT_GT(nhit, 100u);
+
+    const CliRun o = run_cli("trace " + scene_file + " --rays " + (d / "in.rays").string() + " --out " +
+                             (d / "out.occ").string() + " --device cpu --any-hit --accel " + accel);
+    ASSERT_EQ(o.code, 0) << o.output;
+    EXPECT_NE(o.output.find("occluded"), std::string::npos) << o.output;
+    const std::vector<uint8_t> occ = read_occlusion((d / "out.occ").string());
+    EXPECT_EQ(occ, want_occ);
+  }
+  fs::remove_all(d);
+}
+
+TEST(Cli, TraceRejectsATruncatedRaysFileAndWritesNothing) {
+  const fs::path d = temp_dir("trace_bad");
+  {
+    std::ofstream f(d / "bad.rays", std::ios::binary);
+    f << std::string(70, '\0');
+  }
+  const CliRun r = run_cli("trace demo --rays " + (d / "bad.rays").string() + " --out " + (d / "out.hits").string());
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_NE(r.output.find((d / "bad.rays").string()), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("70 bytes"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(d / "out.hits"));
+  EXPECT_EQ(run_cli("trace demo --rays " + (d / "none.rays").string() + " --out " + (d / "out.hits").string()).code, 1);
+  EXPECT_EQ(run_cli("trace demo --rays " + (d / "bad.rays").string()).code, 2);  // --out is required
+  fs::remove_all(d);
+}
+
+TEST(Cli, TraceOfNoRaysWritesAnEmptyFile) {
+  const fs::path d = temp_dir("trace_empty");
+  { std::ofstream f(d / "empty.rays"); }
+  const CliRun r = run_cli("trace demo --device cpu --rays " + (d / "empty.rays").string() + " --out " + (d / "o.hits").string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  ASSERT_TRUE(fs::exists(d / "o.hits"));
+  EXPECT_EQ(fs::file_size(d / "o.hits"), 0u);
+  fs::remove_all(d);
+}
+
+// A failed run leaves no output and no temporary file, and an existing output file untouched.
+TEST(Cli, TraceFailureLeavesNothingHalfWritten) {
+  using namespace cutrace;
+  const fs::path d = temp_dir("trace_fail");
+  const Ray ray{Vec3f(0.f, 0.f, 5.f), 0.f, Vec3f(0.f, 0.f, -1.f), INFINITY};
+  write_rays((d / "in.rays").string(), &ray, 1);
+  {
+    std::ofstream f(d / "old.hits");
+    f << "previous";
+  }
+  const CliRun a = run_cli("trace /nonexistent/scene.ply --rays " + (d / "in.rays").string() + " --out " + (d / "old.hits").string());
+  EXPECT_EQ(a.code, 1) << a.output;
+  EXPECT_NE(a.output.find("/nonexistent/scene.ply"), std::string::npos) << a.output;
+  const CliRun b = run_cli("trace demo --device cpu --rays " + (d / "in.rays").string() + " --out " + (d / "no-dir" / "o.hits").string());
+  EXPECT_EQ(b.code, 1) << b.output;
+  EXPECT_NE(b.output.find("no-dir"), std::string::npos) << b.output;
+  const CliRun c = run_cli("trace demo --device cpu --rays " + (d / "in.rays").string() + " --out " + (d / "in.rays").string());
+  EXPECT_EQ(c.code, 1) << c.output;
+  const auto old = file_bytes(d / "old.hits");
+  EXPECT_EQ(std::string(old.begin(), old.end()), "previous");
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(d)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{"in.rays", "old.hits"}));
+  EXPECT_EQ(fs::file_size(d / "in.rays"), cutrace::kRawRayBytes);
+  fs::remove_all(d);
+}
+
+// bench --save-rays: the rays it measured (primary rays per the camera convention), each
+// structure's answers, their digests in the records, and `cutrace trace` reproducing the answers.
+TEST(Cli, BenchSavesTheRaysItMeasured) {
+  using namespace cutrace;
+  const fs::path d = temp_dir("bench_rays");
+  const fs::path dir = d / "rays";
+  const CliRun r = run_cli("bench --scenes-dir " + test::scenes_dir() +
+                           " --scene teapot --device cpu --accel bvh,grid --ray-kind primary,shadow,ao,diffuse --width 64 "
+                           "--height 64 --runs 1 --validate 100 -o " + (d / "r.jsonl").string() + " --save-rays " + dir.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  // primary rays follow the camera convention exactly
+  const std::vector<Ray> primary = read_rays((dir / "teapot-primary.rays").string());
+  ASSERT_EQ(primary.size(), 64u * 64u);
+  const CameraFrame frame = make_camera_frame(teapot_camera(), 64, 64);
+  for (uint32_t j = 0; j < 64; ++j)
+    for (uint32_t i = 0; i < 64; ++i) {
+      const Ray want = primary_ray(frame, i, j), &got = primary[j * 64 + i];
+      ASSERT_TRUE(std::memcmp(&want, &got, sizeof(Ray)) == 0) << "pixel " << i << "," << j;
+    }
+  std::ifstream f(d / "r.jsonl");
+  std::string line;
+  size_t n = 0;
+  while (std::getline(f, line)) {
+    ++n;
+    const auto rec = nlohmann::json::parse(line);
+    const std::string kind = rec["ray_kind"], accel = rec["accel"];
+    const bool any = kind == "shadow" || kind == "ao";
+    const fs::path rays_file = dir / ("teapot-" + kind + ".rays");
+    const fs::path answer = dir / ("teapot-" + kind + "-" + accel + (any ? ".occ" : ".hits"));
+    EXPECT_EQ(rec["rays_file"], rays_file.filename().string());
+    EXPECT_EQ(rec["hits_file"], answer.filename().string());
+    const std::vector<Ray> rays = read_rays(rays_file.string());
+    EXPECT_EQ(rays.size(), rec["rays"].get<size_t>());
+    EXPECT_EQ(rec["rays_digest"], rays_digest(rays.data(), rays.size()));
+    ASSERT_TRUE(fs::exists(answer)) << answer;
+    EXPECT_EQ(fs::file_size(answer), rays.size() * (any ? kRawOccBytes : kRawHitBytes));
+    const fs::path again = d / ("again" + std::string(any ? ".occ" : ".hits"));
+    const CliRun t = run_cli("trace " + test::scene_path("teapot.ply") + " --device cpu --accel " + accel + " --rays " +
+                             rays_file.string() + " --out " + again.string() + (any ? " --any-hit" : ""));
+    ASSERT_EQ(t.code, 0) << t.output;
+    EXPECT_EQ(file_bytes(again), file_bytes(answer)) << kind << " " << accel;
+  }
+  EXPECT_EQ(n, 8u);
+  size_t files = 0;
+  for (const auto& e : fs::directory_iterator(dir)) files += e.is_regular_file();
+  EXPECT_EQ(files, 4u + 8u);  // a rays file per kind, an answer per kind and structure
   fs::remove_all(d);
 }

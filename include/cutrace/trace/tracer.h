@@ -56,6 +56,9 @@ BruteMapping parse_mapping(const std::string& s);
 bool cuda_available(std::string* reason = nullptr);
 /// "NVIDIA H100 80GB HBM3, 132 SMs, CC 9.0, driver 13.0" or the reason there is none.
 std::string cuda_device_description();
+/// "Intel(R) Xeon(R) Processor, 16 threads": the CPU model (/proc/cpuinfo) and the worker threads a
+/// CPU query runs on (`threads`, 0 = all hardware threads). The `card` of CPU benchmark records.
+std::string cpu_description(unsigned threads);
 
 /// Timing of the last query, measured around the trace kernels (CUDA events) or the CPU loop.
 struct TraceTiming {
