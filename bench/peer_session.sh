@@ -42,7 +42,7 @@ run() {  # prints the command, runs it with its output in the log; returns its e
   return "${PIPESTATUS[0]}"
 }
 
-say "== peer session $(date -u +%Y-%m-%dT%H:%M:%SZ) on $(hostname)"
+say "== peer session $(date -u +%Y-%m-%dT%H:%M:%SZ) on $(uname -n)"
 say "binaries: $BIN   scenes: $SCENES   out: $OUT"
 say "threads $THREADS, ${WIDTH}x$HEIGHT, views $VIEWS, kinds $KINDS, accel $ACCEL, runs $RUNS"
 say "CPU: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2-) ; $(nproc) hardware threads available ; $(ldd --version 2>&1 | head -1)"
