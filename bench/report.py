@@ -11,6 +11,12 @@ import os
 from collections import defaultdict
 
 
+def accel_name(r):
+    """The structure, with its BVH builder when it is not the default SAH build ("bvh/ploc")."""
+    b = r.get("builder")
+    return r["accel"] + ("/" + b if b and b != "sah" else "")
+
+
 def load(folder):
     recs = []
     for path in sorted(glob.glob(os.path.join(folder, "*.jsonl"))):
@@ -59,9 +65,9 @@ def main():
     for (device, card), rs in sorted(groups.items()):
         lines += [f"## {device.upper()}: {card}", ""]
         rows = []
-        for r in sorted(rs, key=lambda r: (r["scene"], r["accel"], r["variant"], r["ray_kind"])):
+        for r in sorted(rs, key=lambda r: (r["scene"], accel_name(r), r["variant"], r["ray_kind"])):
             rate = r.get("mrays_per_s")
-            rows.append([r["scene"], fmt(r["triangles"]), r["accel"], r["variant"], r["ray_kind"],
+            rows.append([r["scene"], fmt(r["triangles"]), accel_name(r), r["variant"], r["ray_kind"],
                          f'{r["width"]}×{r["height"]}', fmt(r["rays"]), fmt(r["ms_median"], 2),
                          (f"{rate:,.2f}" if rate >= 1 else f"{rate:.3g}") if rate is not None else "—",
                          fmt(r.get("nodes_per_ray"), 1), fmt(r.get("prims_per_ray"), 1),

@@ -153,14 +153,25 @@ int run_bench(const BenchOptions& o) {
   for (const auto& v : split(o.variants)) mappings.push_back(parse_mapping(v));
   std::vector<AccelKind> accels;
   for (const auto& a : split(o.accels)) accels.push_back(parse_accel(a));
+  std::vector<BvhBuilder> builders;
+  for (const auto& b : split(o.builders)) builders.push_back(parse_bvh_builder(b));
+  if (builders.empty()) builders.push_back(BvhBuilder::Sah);
   const DeviceKind device = parse_device(o.device);
-  // (structure, brute-force mapping) pairs: the mapping is a GPU notion of brute force only
-  std::vector<std::pair<AccelKind, BruteMapping>> variants;
+  // (structure, brute-force mapping, BVH builder): the mapping is a GPU notion of brute force
+  // only, the builder one of the structures over a binary BVH
+  struct Variant {
+    AccelKind accel;
+    BruteMapping mapping;
+    BvhBuilder builder;
+  };
+  std::vector<Variant> variants;
   for (AccelKind a : accels) {
     if (a == AccelKind::Brute && device == DeviceKind::Cuda)
-      for (BruteMapping m : mappings) variants.push_back({a, m});
+      for (BruteMapping m : mappings) variants.push_back({a, m, BvhBuilder::Sah});
+    else if (a == AccelKind::Bvh || a == AccelKind::BvhStackless || a == AccelKind::Cwbvh)
+      for (BvhBuilder b : builders) variants.push_back({a, BruteMapping::RayPerThread, b});
     else
-      variants.push_back({a, BruteMapping::RayPerThread});
+      variants.push_back({a, BruteMapping::RayPerThread, BvhBuilder::Sah});
   }
   const TriangleAlgo algo = parse_triangle_algo(o.triangle);
   if (o.runs < 1) throw Error("--runs must be at least 1");
@@ -191,17 +202,19 @@ int run_bench(const BenchOptions& o) {
     const auto tris = scene.packed_triangles();
     std::vector<Hit> primary_hits;  // from the first variant's primary pass (validated)
 
-    for (const auto& [accel, mapping] : variants) {
+    for (const auto& [accel, mapping, builder] : variants) {
       TraceOptions opt;
       opt.device = device;
       opt.accel = accel;
       opt.triangle = accel == AccelKind::Brute ? algo : TriangleAlgo::Watertight;
       opt.mapping = mapping;
       opt.build.threads = o.threads;
+      opt.build.bvh_builder = builder;
       opt.threads = o.threads;
       const auto t_build = Clock::now();
       Tracer tracer(scene, opt);
-      const double build_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_build).count();
+      const double setup_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_build).count();
+      const double build_ms = tracer.build_stats().build_ms;  // GPU builds: the build kernels (CUDA events)
       for (RayKind kind : kinds) {
         if (kind != RayKind::Primary && primary_hits.empty()) {
           primary_hits.resize(primary.size());
@@ -242,6 +255,8 @@ int run_bench(const BenchOptions& o) {
         rec["scene"] = view.name;
         rec["triangles"] = scene.num_triangles();
         rec["accel"] = to_string(accel);
+        const bool binary = accel == AccelKind::Bvh || accel == AccelKind::BvhStackless || accel == AccelKind::Cwbvh;
+        rec["builder"] = binary ? nlohmann::json(to_string(builder)) : nlohmann::json(nullptr);
         rec["ray_kind"] = kind_name(kind);
         rec["variant"] = device == DeviceKind::Cpu ? "cpu-threads" : (accel == AccelKind::Brute ? to_string(mapping) : "thread-per-ray");
         rec["triangle_test"] = to_string(opt.triangle);
@@ -257,6 +272,9 @@ int run_bench(const BenchOptions& o) {
         rec["ms_max"] = *std::max_element(ms.begin(), ms.end());
         rec["mrays_per_s"] = bad == 0 ? nlohmann::json(rays.size() / (med * 1e3)) : nlohmann::json(nullptr);
         rec["build_ms"] = build_ms;
+        rec["build_on_gpu"] = device == DeviceKind::Cuda && builder != BvhBuilder::Sah;
+        rec["setup_ms"] = setup_ms;  // the Tracer's construction: build, uploads, copies
+        rec["build_details"] = tracer.build_stats().details;
         rec["load_ms"] = load_ms;
         rec["accel_bytes"] = tracer.accel_bytes();
         rec["nodes_per_ray"] = st_nodes;
@@ -277,8 +295,10 @@ int run_bench(const BenchOptions& o) {
         rec["date"] = utc_now();
         records.push_back(rec);
         if (bad) ++failures;
-        std::printf("%-10s %-8s %-13s %-17s %-6s %9zu rays %10.2f ms %10s Mrays/s %7.1f nodes %8.1f prims  build %8.1f ms  %s (%zu/%zu)\n",
-                    view.name.c_str(), kind_name(kind), to_string(accel), rec["variant"].get<std::string>().c_str(), to_string(device),
+        const std::string accel_name =
+            std::string(to_string(accel)) + (builder == BvhBuilder::Sah ? "" : std::string("/") + to_string(builder));
+        std::printf("%-10s %-8s %-18s %-17s %-6s %9zu rays %10.2f ms %10s Mrays/s %7.1f nodes %8.1f prims  build %9.2f ms  %s (%zu/%zu)\n",
+                    view.name.c_str(), kind_name(kind), accel_name.c_str(), rec["variant"].get<std::string>().c_str(), to_string(device),
                     rays.size(), med,
                     bad ? "-" : std::to_string(rays.size() / (med * 1e3)).c_str(), st_nodes, st_prims, build_ms,
                     bad ? "FAILED" : "ok", checked - bad, checked);

@@ -11,6 +11,7 @@ struct BenchOptions {
   std::string scenes;                           ///< comma-separated view names (default: all)
   std::string ray_kinds = "primary";            ///< comma-separated: primary, shadow, ao, diffuse
   std::string accels = "bvh";                   ///< comma-separated structures
+  std::string builders = "sah";                 ///< comma-separated BVH builders (bvh, bvh-stackless, cwbvh)
   std::string variants = "ray-per-thread,shared-triangles,ray-per-block";  ///< brute-force GPU mappings
   std::string device = "cuda";
   std::string triangle = "watertight";

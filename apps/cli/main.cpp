@@ -71,6 +71,18 @@ struct ProgressBar {
   }
 };
 
+/// "a,b" → {"a", "b"}.
+std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+bool has_binary_bvh(AccelKind k) { return k == AccelKind::Bvh || k == AccelKind::BvhStackless || k == AccelKind::Cwbvh; }
+
 DeviceKind resolve_device(const std::string& s) {
   if (s == "auto") return cuda_available() ? DeviceKind::Cuda : DeviceKind::Cpu;
   return parse_device(s);
@@ -78,8 +90,8 @@ DeviceKind resolve_device(const std::string& s) {
 
 int cmd_render(const std::string& scene_path, const std::string& out, uint32_t w, uint32_t h, const std::string& device,
                int depth, const std::string& camera, const std::string& up, float fov, const std::vector<std::string>& lights,
-               const std::string& view, const std::string& tri, const std::string& accel, float grid_lambda, unsigned threads,
-               bool quiet) {
+               const std::string& view, const std::string& tri, const std::string& accel, const std::string& builder,
+               float grid_lambda, unsigned threads, bool quiet) {
   if (!is_supported_image_path(out)) throw Error("output '" + out + "': unknown image format (use .png or .exr)");
   RenderOptions opt;
   opt.width = w;
@@ -88,6 +100,7 @@ int cmd_render(const std::string& scene_path, const std::string& out, uint32_t w
   opt.trace.device = resolve_device(device);
   opt.trace.triangle = parse_triangle_algo(tri);
   opt.trace.accel = parse_accel(accel);
+  opt.trace.build.bvh_builder = parse_bvh_builder(builder);
   opt.trace.build.threads = threads;
   opt.trace.build.grid_density = grid_lambda;
   opt.trace.threads = threads;
@@ -144,9 +157,10 @@ const char* material_kind(const Material& m) {
   return max_component(m.specular) > 0.f ? "phong" : "diffuse";
 }
 
-nlohmann::json accel_json(const AccelBuildStats& b, AccelKind kind, uint32_t triangles) {
+nlohmann::json accel_json(const AccelBuildStats& b, AccelKind kind, BvhBuilder builder, uint32_t triangles) {
   nlohmann::json a;
   a["accel"] = to_string(kind);
+  a["builder"] = has_binary_bvh(kind) ? to_string(builder) : "";
   a["build_ms"] = b.build_ms;
   a["nodes"] = b.nodes;
   a["leaves"] = b.leaves;
@@ -159,8 +173,8 @@ nlohmann::json accel_json(const AccelBuildStats& b, AccelKind kind, uint32_t tri
   return a;
 }
 
-int cmd_info(const std::string& scene_path, bool as_json, const std::vector<std::string>& accels, float grid_lambda,
-             unsigned threads) {
+int cmd_info(const std::string& scene_path, bool as_json, const std::vector<std::string>& accels, const std::string& builders,
+             const std::string& device, float grid_lambda, unsigned threads) {
   const auto t0 = Clock::now();
   const Scene s = load_scene(scene_path);
   const double load_ms = ms_since(t0);
@@ -184,13 +198,27 @@ int cmd_info(const std::string& scene_path, bool as_json, const std::vector<std:
   for (uint32_t m : s.sphere_material) ++use[m];
   for (size_t m = 0; m < s.materials.size(); ++m)
     j["materials"].push_back({{"name", s.material_names[m]}, {"kind", material_kind(s.materials[m])}, {"primitives", use[m]}});
-  BuildOptions bopt;
-  bopt.threads = threads;
-  bopt.grid_density = grid_lambda;
-  for (const auto& name : accels) {
-    const AccelKind kind = parse_accel(name);
-    const BuiltAccel built = build_accel(kind, s.packed_primitives(), bopt);
-    j["accels"].push_back(accel_json(built.stats, kind, s.num_triangles()));
+  TraceOptions topt;
+  topt.device = resolve_device(device);
+  topt.threads = threads;
+  topt.build.threads = threads;
+  topt.build.grid_density = grid_lambda;
+  std::vector<std::string> names;  // repeatable, each comma-separated
+  for (const auto& a : accels)
+    for (const auto& name : split_list(a)) names.push_back(name);
+  for (const auto& name : names) {
+    topt.accel = parse_accel(name);
+    for (const auto& b : split_list(builders)) {
+      topt.build.bvh_builder = parse_bvh_builder(b);
+      if (topt.device == DeviceKind::Cuda) {  // built as the Tracer builds it (lbvh/ploc on the GPU)
+        const Tracer tracer(s, topt);
+        j["accels"].push_back(accel_json(tracer.build_stats(), topt.accel, topt.build.bvh_builder, s.num_triangles()));
+      } else {
+        const BuiltAccel built = build_accel(topt.accel, s.packed_primitives(), topt.build);
+        j["accels"].push_back(accel_json(built.stats, topt.accel, topt.build.bvh_builder, s.num_triangles()));
+      }
+      if (!has_binary_bvh(topt.accel)) break;  // the builder is a BVH notion
+    }
   }
   if (as_json) {
     std::cout << j.dump(2) << "\n";
@@ -211,10 +239,11 @@ int cmd_info(const std::string& scene_path, bool as_json, const std::vector<std:
   for (size_t m = 0; m < s.materials.size(); ++m)
     std::printf("  %-24s %-9s %zu primitives\n", s.material_names[m].c_str(), material_kind(s.materials[m]), use[m]);
   if (j.contains("accels")) {
-    std::printf("%-14s %10s %10s %10s %6s %12s %8s %10s %9s  %s\n", "accel", "build ms", "nodes", "leaves", "depth",
+    std::printf("%-19s %10s %10s %10s %6s %12s %8s %10s %9s  %s\n", "accel", "build ms", "nodes", "leaves", "depth",
                 "bytes", "B/tri", "refs", "SAH", "details");
     for (const auto& a : j["accels"])
-      std::printf("%-14s %10.1f %10llu %10llu %6u %12llu %8.1f %10llu %9s  %s\n", a["accel"].get<std::string>().c_str(),
+      std::printf("%-19s %10.1f %10llu %10llu %6u %12llu %8.1f %10llu %9s  %s\n",
+                  (a["accel"].get<std::string>() + (a["builder"].get<std::string>().empty() ? "" : "/" + a["builder"].get<std::string>())).c_str(),
                   a["build_ms"].get<double>(), (unsigned long long)a["nodes"].get<uint64_t>(),
                   (unsigned long long)a["leaves"].get<uint64_t>(), a["depth"].get<uint32_t>(),
                   (unsigned long long)a["bytes"].get<uint64_t>(), a["bytes_per_triangle"].get<double>(),
@@ -233,7 +262,8 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", "cutrace 0.1.0");
 
-  std::string scene, out, device = "auto", camera, up, view, tri = "watertight", accel = "bvh";
+  std::string scene, out, device = "auto", camera, up, view, tri = "watertight", accel = "bvh", builder = "sah";
+  std::string info_device = "cpu";
   std::vector<std::string> info_accels;
   uint32_t width = 640, height = 480;
   int depth = 5;
@@ -257,6 +287,7 @@ int main(int argc, char** argv) {
   render_cmd->add_option("--triangle", tri, "ray-triangle test: lecture, moller-trumbore, watertight")->capture_default_str();
   render_cmd->add_option("--accel", accel, "acceleration structure: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
       ->capture_default_str();
+  render_cmd->add_option("--builder", builder, "BVH builder for bvh, bvh-stackless, cwbvh: sah, lbvh, ploc")->capture_default_str();
   render_cmd->add_option("--grid-lambda", grid_lambda, "grid and hgrid: cells per primitive (the density λ)")->capture_default_str();
   render_cmd->add_option("--threads", threads, "CPU threads (0 = all)");
   render_cmd->add_flag("-q,--quiet", quiet, "No progress bar or summary");
@@ -264,7 +295,11 @@ int main(int argc, char** argv) {
   CLI::App* info_cmd = app.add_subcommand("info", "Print what a scene holds: triangles, bounds, materials, memory");
   info_cmd->add_option("scene", scene, "Scene file, or 'demo'")->required();
   info_cmd->add_flag("--json", as_json, "Print JSON");
-  info_cmd->add_option("--accel", info_accels, "Build these structures and print their statistics (repeatable, or 'all')");
+  info_cmd->add_option("--accel", info_accels, "Build these structures and print their statistics (repeatable or comma-separated, or 'all')");
+  info_cmd->add_option("--builder", builder, "BVH builders for bvh, bvh-stackless, cwbvh (comma-separated): sah, lbvh, ploc")
+      ->capture_default_str();
+  info_cmd->add_option("--device", info_device, "where to build: cpu, or cuda (lbvh and ploc then build on the GPU)")
+      ->capture_default_str();
   info_cmd->add_option("--grid-lambda", grid_lambda, "grid and hgrid: cells per primitive (the density λ)")->capture_default_str();
   info_cmd->add_option("--threads", threads, "Build threads (0 = all)");
 
@@ -276,6 +311,8 @@ int main(int argc, char** argv) {
   bench_cmd->add_option("--scene", bo.scenes, "Comma-separated view names (default: all)");
   bench_cmd->add_option("--ray-kind", bo.ray_kinds, "Comma-separated: primary, shadow, ao, diffuse")->capture_default_str();
   bench_cmd->add_option("--accel", bo.accels, "Comma-separated structures: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
+      ->capture_default_str();
+  bench_cmd->add_option("--builder", bo.builders, "Comma-separated BVH builders for bvh, bvh-stackless, cwbvh: sah, lbvh, ploc")
       ->capture_default_str();
   bench_cmd->add_option("--variant", bo.variants, "Comma-separated brute-force GPU thread mappings")->capture_default_str();
   bench_cmd->add_option("--device", bo.device, "cuda or cpu")->capture_default_str();
@@ -304,10 +341,11 @@ int main(int argc, char** argv) {
   try {
     if (*bench_cmd) return run_bench(bo);
     if (*render_cmd)
-      return cmd_render(scene, out, width, height, device, depth, camera, up, fov, lights, view, tri, accel, grid_lambda, threads, quiet);
+      return cmd_render(scene, out, width, height, device, depth, camera, up, fov, lights, view, tri, accel, builder, grid_lambda,
+                        threads, quiet);
     if (info_accels.size() == 1 && info_accels[0] == "all")
       info_accels = {"brute", "grid", "hgrid", "bvh", "bvh-stackless", "kdtree", "cwbvh"};
-    return cmd_info(scene, as_json, info_accels, grid_lambda, threads);
+    return cmd_info(scene, as_json, info_accels, builder, info_device, grid_lambda, threads);
   } catch (const OutOfMemoryError& e) {
     std::fprintf(stderr, "cutrace: error: %s\n", e.what());
     return 3;

@@ -7,6 +7,7 @@
 #include "build/kdtree_builder.h"
 #include "cutrace/accel/brute_force.h"
 #include "cutrace/build/builder.h"
+#include "cutrace/build/lbvh.h"
 #include "cutrace/core/error.h"
 
 namespace cutrace {
@@ -21,8 +22,14 @@ void build_brute(BuiltAccel& out) {
 }
 
 void build_bvh_accel(BuiltAccel& out, const BuildOptions& opt) {
-  const BvhBuildResult r = build_bvh(prim_boxes(out.prims), opt);
+  const BvhBuildResult r = build_binary_bvh(prim_boxes(out.prims), opt);
   reorder_prims(out, r.order);
+  set_bvh_accel(out, r, opt);
+}
+
+}  // namespace
+
+void set_bvh_accel(BuiltAccel& out, const BvhBuildResult& r, const BuildOptions& opt) {
   BvhView v;
   v.nodes = out.blob.append(r.nodes);
   v.num_nodes = uint32_t(r.nodes.size());
@@ -33,23 +40,10 @@ void build_bvh_accel(BuiltAccel& out, const BuildOptions& opt) {
   out.stats.bytes = r.nodes.size() * sizeof(BvhNode);
   out.stats.prim_refs = out.prims.size();
   out.stats.sah_cost = r.sah_cost;
-  out.stats.details = "binned SAH (32 bins), leaf size " + std::to_string(opt.bvh_leaf_size) + "..15, 32-byte nodes";
+  out.stats.details = bvh_build_details(r, opt);
 }
 
-}  // namespace
-
-Aabb prim_bounds(const PackedPrim& p) {
-  Aabb b;
-  if (p.kind == kPrimSphere) {
-    b.extend(p.p0 - Vec3f(p.p1.x));
-    b.extend(p.p0 + Vec3f(p.p1.x));
-  } else {
-    b.extend(p.p0);
-    b.extend(p.p1);
-    b.extend(p.p2);
-  }
-  return b;
-}
+Aabb prim_bounds(const PackedPrim& p) { return prim_aabb(p); }
 
 void reorder_prims(BuiltAccel& out, const std::vector<uint32_t>& order) {
   std::vector<PackedPrim> sorted(order.size());
@@ -59,12 +53,7 @@ void reorder_prims(BuiltAccel& out, const std::vector<uint32_t>& order) {
 
 std::vector<Aabb> prim_boxes(const std::vector<PackedPrim>& prims) {
   std::vector<Aabb> boxes(prims.size());
-  for (size_t i = 0; i < prims.size(); ++i) {
-    const Aabb b = prim_bounds(prims[i]);
-    // A NaN/Inf vertex or radius: the primitive test never hits it, so it gets the empty box and
-    // cannot stretch (or poison) the bounds of the nodes above it.
-    if (is_finite(b.lo) && is_finite(b.hi)) boxes[i] = b;
-  }
+  for (size_t i = 0; i < prims.size(); ++i) boxes[i] = prim_build_box(prims[i]);
   return boxes;
 }
 

@@ -177,14 +177,29 @@ uint32_t flatten(const std::vector<TempNode>& tmp, uint32_t t, std::vector<BvhNo
 
 }  // namespace
 
-BvhBuildResult build_bvh(const std::vector<Aabb>& boxes, const BuildOptions& opt) {
+void check_bvh_options(const BuildOptions& opt, size_t n) {
   if (opt.bvh_leaf_size < 1 || opt.bvh_leaf_size > kBvhMaxLeafSize)
     throw Error("BVH leaf size " + std::to_string(opt.bvh_leaf_size) + " is out of range (1.." +
                 std::to_string(kBvhMaxLeafSize) + ")");
   if (opt.max_depth < 34 || opt.max_depth > kBvhMaxDepth)
     throw Error("BVH depth limit " + std::to_string(opt.max_depth) + " is out of range (34.." +
                 std::to_string(kBvhMaxDepth) + ")");
-  if (boxes.size() >= (size_t(1) << 27)) throw Error("BVH: at most 2^27 primitives");
+  if (n >= (size_t(1) << 27)) throw Error("BVH: at most 2^27 primitives");
+}
+
+double bvh_sah_cost(const std::vector<BvhNode>& nodes) {
+  if (nodes.empty()) return 0.0;
+  const double root_area = nodes[0].box().area();
+  double sah = 0.0;
+  for (const BvhNode& n : nodes) {
+    const double rel = root_area > 0.0 ? n.box().area() / root_area : 1.0;
+    sah += n.is_leaf() ? rel * kIntersectCost * n.count() : rel * kTraversalCost;
+  }
+  return sah;
+}
+
+BvhBuildResult build_bvh(const std::vector<Aabb>& boxes, const BuildOptions& opt) {
+  check_bvh_options(opt, boxes.size());
   BvhBuildResult r;
   r.order.resize(boxes.size());
   for (uint32_t i = 0; i < boxes.size(); ++i) r.order[i] = i;

@@ -13,9 +13,27 @@ struct BvhBuildResult {
   double sah_cost = 0.0;
   uint64_t leaves = 0;
   uint32_t depth = 0;
+  uint32_t iterations = 0;      ///< PLOC: clustering iterations
+  bool depth_fallback = false;  ///< PLOC: the clustered tree was too deep, the LBVH tree was used
 };
 
-/// Builds over `boxes` (one per primitive). Depth never exceeds opt.max_depth ≤ kBvhMaxDepth.
+/// Throws cutrace::Error unless 1 ≤ bvh_leaf_size ≤ 15, 34 ≤ max_depth ≤ 64 and n < 2^27.
+void check_bvh_options(const BuildOptions& opt, size_t n);
+
+/// SAH cost of a depth-first BVH with unit costs: Σ A(inner)/A(root) + Σ count·A(leaf)/A(root),
+/// summed in array order (as the SAH builder sums it).
+double bvh_sah_cost(const std::vector<BvhNode>& nodes);
+
+/// Builds over `boxes` (one per primitive) with the binned SAH. Depth never exceeds opt.max_depth ≤ kBvhMaxDepth.
 BvhBuildResult build_bvh(const std::vector<Aabb>& boxes, const BuildOptions& opt);
+
+/// The host build by opt.bvh_builder: build_bvh, or build_lbvh / build_ploc (lbvh_builder.h).
+BvhBuildResult build_binary_bvh(const std::vector<Aabb>& boxes, const BuildOptions& opt);
+
+/// Fills out's blob, view and stats from a binary BVH whose order out.prims already follows.
+void set_bvh_accel(BuiltAccel& out, const BvhBuildResult& r, const BuildOptions& opt);
+
+/// stats.details of a binary BVH built by opt.bvh_builder.
+std::string bvh_build_details(const BvhBuildResult& r, const BuildOptions& opt);
 
 }  // namespace cutrace

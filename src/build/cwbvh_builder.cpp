@@ -229,13 +229,20 @@ struct Converter {
 
 }  // namespace
 
+BuildOptions cwbvh_binary_options(const BuildOptions& opt) {
+  BuildOptions bopt = opt;
+  bopt.bvh_leaf_size = std::min(opt.bvh_leaf_size, kCwbvhMaxLeafSize);
+  return bopt;
+}
+
 CwbvhBuildResult build_cwbvh(const std::vector<Aabb>& input, const BuildOptions& opt) {
   std::vector<Aabb> boxes(input.size());  // non-finite boxes made empty (as prim_boxes does)
   for (size_t i = 0; i < input.size(); ++i)
     if (is_finite(input[i].lo) && is_finite(input[i].hi)) boxes[i] = input[i];
-  BuildOptions bopt = opt;
-  bopt.bvh_leaf_size = std::min(opt.bvh_leaf_size, kCwbvhMaxLeafSize);
-  BvhBuildResult bvh = build_bvh(boxes, bopt);
+  return cwbvh_from_binary(boxes, build_binary_bvh(boxes, cwbvh_binary_options(opt)));
+}
+
+CwbvhBuildResult cwbvh_from_binary(const std::vector<Aabb>& boxes, BvhBuildResult bvh) {
   CwbvhBuildResult r;
   if (bvh.nodes.empty()) return r;
   Converter c(boxes, bvh.order, r);
@@ -256,6 +263,10 @@ CwbvhBuildResult build_cwbvh(const std::vector<Aabb>& input, const BuildOptions&
 void build_cwbvh_accel(BuiltAccel& out, const BuildOptions& opt) {
   const CwbvhBuildResult r = build_cwbvh(prim_boxes(out.prims), opt);
   reorder_prims(out, r.order);
+  set_cwbvh_accel(out, r, opt);
+}
+
+void set_cwbvh_accel(BuiltAccel& out, const CwbvhBuildResult& r, const BuildOptions& opt) {
   CwbvhView v;
   v.nodes = out.blob.append(r.nodes);
   v.num_nodes = uint32_t(r.nodes.size());
@@ -266,7 +277,8 @@ void build_cwbvh_accel(BuiltAccel& out, const BuildOptions& opt) {
   out.stats.bytes = r.nodes.size() * sizeof(CwbvhNode);
   out.stats.prim_refs = out.prims.size();
   out.stats.sah_cost = r.sah_cost;
-  out.stats.details = "8-wide compressed, 80-byte nodes, from binary SAH (greedy collapse, leaves of 1..3)";
+  out.stats.details = std::string("8-wide compressed, 80-byte nodes, from binary ") + to_string(opt.bvh_builder) +
+                      " (greedy collapse, leaves of 1..3)";
 }
 
 }  // namespace cutrace

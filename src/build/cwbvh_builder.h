@@ -3,6 +3,7 @@
 #include <vector>
 
 #include "cutrace/accel/cwbvh.h"
+#include "build/bvh_builder.h"
 #include "cutrace/build/builder.h"
 
 namespace cutrace {
@@ -16,9 +17,19 @@ struct CwbvhBuildResult {
   uint32_t depth = 0;            ///< wide-node levels, the root being level 1
 };
 
-/// Builds the binary SAH BVH over `boxes` (leaf size min(opt.bvh_leaf_size, 3)) and collapses it
+/// Builds the binary BVH over `boxes` by opt.bvh_builder (leaf size min(opt.bvh_leaf_size, 3)) and collapses it
 /// into 8-wide nodes. Throws cutrace::Error on bad options or a tree deeper than kCwbvhMaxDepth.
 CwbvhBuildResult build_cwbvh(const std::vector<Aabb>& boxes, const BuildOptions& opt);
+
+/// The options of the binary build under a CWBVH: leaf size min(opt.bvh_leaf_size, 3).
+BuildOptions cwbvh_binary_options(const BuildOptions& opt);
+
+/// The collapse of binary BVH `bvh` (built over `boxes`, non-finite ones empty, with
+/// cwbvh_binary_options) into 8-wide nodes. Throws cutrace::Error on a tree deeper than kCwbvhMaxDepth.
+CwbvhBuildResult cwbvh_from_binary(const std::vector<Aabb>& boxes, BvhBuildResult bvh);
+
+/// Fills out's blob, view and stats from `r` (out.prims already in r.order).
+void set_cwbvh_accel(BuiltAccel& out, const CwbvhBuildResult& r, const BuildOptions& opt);
 
 /// build_accel's case: builds over out.prims, reorders them for the leaves, fills blob, view, stats.
 void build_cwbvh_accel(BuiltAccel& out, const BuildOptions& opt);

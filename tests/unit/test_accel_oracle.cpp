@@ -19,8 +19,31 @@ using namespace cutrace;
 
 namespace {
 
-const AccelKind kStructures[] = {AccelKind::Grid, AccelKind::HGrid, AccelKind::Bvh, AccelKind::BvhStackless, AccelKind::KdTree,
-                                 AccelKind::Cwbvh};
+/// A structure and the builder of its binary BVH (ignored by the structures without one).
+struct Structure {
+  AccelKind kind;
+  BvhBuilder builder = BvhBuilder::Sah;
+};
+const Structure kStructures[] = {{AccelKind::Grid},
+                                 {AccelKind::HGrid},
+                                 {AccelKind::Bvh},
+                                 {AccelKind::BvhStackless},
+                                 {AccelKind::KdTree},
+                                 {AccelKind::Cwbvh},
+                                 {AccelKind::Bvh, BvhBuilder::Lbvh},
+                                 {AccelKind::Bvh, BvhBuilder::Ploc},
+                                 {AccelKind::BvhStackless, BvhBuilder::Ploc},
+                                 {AccelKind::Cwbvh, BvhBuilder::Ploc}};
+
+std::string name_of(const Structure& s) {
+  return s.builder == BvhBuilder::Sah ? to_string(s.kind) : std::string(to_string(s.kind)) + "/" + to_string(s.builder);
+}
+TraceOptions options_of(const Structure& s) {
+  TraceOptions opt;
+  opt.accel = s.kind;
+  opt.build.bvh_builder = s.builder;
+  return opt;
+}
 
 Scene synthetic(const std::string& name) {
   if (name == "sphere-far") return make_icosphere(Vec3f(148376.f, 1234.f, -223423.f), 1.f, 4);
@@ -88,10 +111,9 @@ TEST_P(AccelOracle, EveryStructureMatchesBruteForce) {
   if (c.scene != "one-point") {  // degenerate triangles never hit
     EXPECT_GT(ref_hits, 0u);
   }
-  for (AccelKind kind : kStructures) {
-    TraceOptions opt;
-    opt.accel = kind;
-    Tracer tracer(s, opt);
+  for (const Structure& st : kStructures) {
+    const std::string kind = name_of(st);
+    Tracer tracer(s, options_of(st));
     std::vector<Hit> hits(rays.size());
     std::vector<uint8_t> occ(rays.size());
     tracer.closest_hit(rays.data(), rays.size(), hits.data());
@@ -100,14 +122,14 @@ TEST_P(AccelOracle, EveryStructureMatchesBruteForce) {
     for (size_t i = 0; i < rays.size(); ++i) {
       if (!test::same_closest_hit(hits[i], ref[i])) {
         if (bad < 3)
-          ADD_FAILURE() << to_string(kind) << " on " << c.scene << ", ray " << i << ": prim " << hits[i].prim << " t "
+          ADD_FAILURE() << kind << " on " << c.scene << ", ray " << i << ": prim " << hits[i].prim << " t "
                         << hits[i].t << " vs brute prim " << ref[i].prim << " t " << ref[i].t;
         ++bad;
       }
       bad_occ += occ[i] != ref_occ[i];
     }
-    EXPECT_EQ(bad, 0u) << to_string(kind) << " on " << c.scene;
-    EXPECT_EQ(bad_occ, 0u) << to_string(kind) << " any-hit on " << c.scene;
+    EXPECT_EQ(bad, 0u) << kind << " on " << c.scene;
+    EXPECT_EQ(bad_occ, 0u) << kind << " any-hit on " << c.scene;
   }
 }
 
@@ -134,16 +156,14 @@ INSTANTIATE_TEST_SUITE_P(
 TEST(AccelOracle, EmptySceneMissesEverywhere) {
   const Scene s;
   const std::vector<Ray> rays = {{Vec3f(0.f), 0.f, Vec3f(0.f, 0.f, 1.f), INFINITY}};
-  for (AccelKind kind : kStructures) {
-    TraceOptions opt;
-    opt.accel = kind;
-    Tracer tracer(s, opt);
+  for (const Structure& st : kStructures) {
+    Tracer tracer(s, options_of(st));
     Hit h;
     uint8_t o = 7;
     tracer.closest_hit(rays.data(), 1, &h);
     tracer.any_hit(rays.data(), 1, &o);
-    EXPECT_EQ(h.prim, kInvalidId) << to_string(kind);
-    EXPECT_EQ(o, 0) << to_string(kind);
+    EXPECT_EQ(h.prim, kInvalidId) << name_of(st);
+    EXPECT_EQ(o, 0) << name_of(st);
   }
 }
 
@@ -160,6 +180,8 @@ TEST(AccelOracle, ParsesEveryName) {
                      AccelKind::Cwbvh})
     EXPECT_EQ(parse_accel(to_string(k)), k);
   EXPECT_THROW(parse_accel("octree"), Error);
+  for (BvhBuilder b : {BvhBuilder::Sah, BvhBuilder::Lbvh, BvhBuilder::Ploc}) EXPECT_EQ(parse_bvh_builder(to_string(b)), b);
+  EXPECT_THROW(parse_bvh_builder("median"), Error);
 }
 
 // The lecture's stackless walk and the stack walk visit the same leaves: with a leaf that never
@@ -252,13 +274,14 @@ TEST(AccelOracle, ConferenceRenderIsIdenticalWithEveryStructure) {
   opt.camera = cam;
   opt.lights = {{Vec3f(300, 600, -200), Vec3f(2e5f)}};
   const Image ref = render(s, opt);
-  for (AccelKind kind : kStructures) {
-    opt.trace.accel = kind;
+  for (const Structure& st : kStructures) {
+    opt.trace.accel = st.kind;
+    opt.trace.build.bvh_builder = st.builder;
     const Image img = render(s, opt);
     for (size_t i = 0; i < img.pixels.size(); ++i) {
-      ASSERT_EQ(img.pixels[i].x, ref.pixels[i].x) << to_string(kind) << " pixel " << i;
-      ASSERT_EQ(img.pixels[i].y, ref.pixels[i].y) << to_string(kind) << " pixel " << i;
-      ASSERT_EQ(img.pixels[i].z, ref.pixels[i].z) << to_string(kind) << " pixel " << i;
+      ASSERT_EQ(img.pixels[i].x, ref.pixels[i].x) << name_of(st) << " pixel " << i;
+      ASSERT_EQ(img.pixels[i].y, ref.pixels[i].y) << name_of(st) << " pixel " << i;
+      ASSERT_EQ(img.pixels[i].z, ref.pixels[i].z) << name_of(st) << " pixel " << i;
     }
   }
 }

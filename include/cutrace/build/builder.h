@@ -14,7 +14,20 @@
 
 namespace cutrace {
 
+/// How the binary BVH is built (accel bvh, bvh-stackless and cwbvh; ignored by the others):
+/// - Sah: binned SAH, top down, on the host (bvh_builder.cpp);
+/// - Lbvh: Morton codes + Karras's radix tree (lbvh.h), SAH collapse into multi-primitive leaves;
+/// - Ploc: Morton codes + PLOC clustering (ploc.h), the same collapse.
+/// Lbvh and Ploc run on the GPU when the Tracer's device is CUDA, else on the host; both build the
+/// same tree node for node.
+enum class BvhBuilder : uint8_t { Sah = 0, Lbvh = 1, Ploc = 2 };
+
+const char* to_string(BvhBuilder b);
+/// "sah", "lbvh", "ploc"; throws cutrace::Error otherwise.
+BvhBuilder parse_bvh_builder(const std::string& s);
+
 struct BuildOptions {
+  BvhBuilder bvh_builder = BvhBuilder::Sah;  ///< binary BVH builder (bvh, bvh-stackless, cwbvh)
   unsigned threads = 0;            ///< host threads for builders that parallelise (0 = all)
   float grid_density = 5.f;        ///< uniform grid: cells ≈ density × primitives (the λ of the heuristic)
   /// Grids: cap on the cells of the uniform grid, the two-level grid's top grid and each of its
@@ -91,7 +104,7 @@ AccelKind parse_accel(const std::string& s);
 /// Builds structure `kind` over `prims` (in id order). Throws cutrace::Error on bad options.
 BuiltAccel build_accel(AccelKind kind, std::vector<PackedPrim> prims, const BuildOptions& opt = {});
 
-/// Box of one primitive (triangle or sphere).
+/// Box of one primitive (triangle or sphere); lbvh.h's prim_aabb on the host.
 Aabb prim_bounds(const PackedPrim& p);
 
 /// prim_bounds of every primitive, in order; a primitive whose bounds are not finite (NaN/Inf
