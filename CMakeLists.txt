@@ -42,7 +42,7 @@ add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off>)
 file(GLOB CUTRACE_SOURCES CONFIGURE_DEPENDS
      src/scene/*.cpp src/build/*.cpp src/trace/*.cpp src/trace/cpu/*.cpp src/render/*.cpp)
 if(CUTRACE_HAS_CUDA)
-  file(GLOB CUTRACE_CUDA_SOURCES CONFIGURE_DEPENDS src/trace/cuda/*.cu src/render/*.cu)
+  file(GLOB CUTRACE_CUDA_SOURCES CONFIGURE_DEPENDS src/trace/cuda/*.cu src/build/cuda/*.cu src/render/*.cu)
   list(APPEND CUTRACE_SOURCES ${CUTRACE_CUDA_SOURCES})
 endif()
 add_library(cutrace_lib STATIC ${CUTRACE_SOURCES})

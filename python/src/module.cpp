@@ -139,8 +139,9 @@ constexpr Field kHitFields[] = {{"hits", DType::Float32, 4}};
 
 class RaycastingScene {
  public:
-  RaycastingScene(unsigned nthreads, nb::handle device, const std::string& accel, const std::string& triangle)
-      : scene_(make_options(nthreads, device, accel, triangle)) {}
+  RaycastingScene(unsigned nthreads, nb::handle device, const std::string& accel, const std::string& triangle,
+                  const std::string& builder)
+      : scene_(make_options(nthreads, device, accel, triangle, builder)) {}
 
   uint32_t add_triangles(nb::handle vertices, nb::handle triangles) {
     if (triangles.is_none()) {
@@ -250,9 +251,10 @@ class RaycastingScene {
 
  private:
   static TraceOptions make_options(unsigned nthreads, nb::handle device, const std::string& accel,
-                                   const std::string& triangle) {
+                                   const std::string& triangle, const std::string& builder) {
     TraceOptions o;
     o.accel = parse_or_value_error([&] { return parse_accel(accel); });
+    o.build.bvh_builder = parse_or_value_error([&] { return parse_bvh_builder(builder); });
     o.triangle = parse_or_value_error([&] { return parse_triangle_algo(triangle); });
     if (o.accel != AccelKind::Brute && o.triangle != TriangleAlgo::Watertight)
       throw nb::value_error(("the " + triangle + " triangle test is available with accel='brute' only; '" + accel +
@@ -434,7 +436,8 @@ const char* kRaycastingSceneDoc = R"(Ray casting queries on cutrace's engine, wi
 
 ``RaycastingScene(nthreads=0, device="auto", accel="bvh")`` — ``device`` is "cpu", "cuda" or
 "auto" (CUDA when usable; Open3D's "CPU:0" / "CUDA:0" are accepted); ``accel`` one of brute,
-grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh; ``nthreads`` the CPU threads (0 = all). ``device="cuda"``
+grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh; ``builder`` how bvh, bvh-stackless and cwbvh build their
+binary BVH: "sah" (host), "lbvh" or "ploc" (on the GPU with device="cuda"); ``nthreads`` the CPU threads (0 = all). ``device="cuda"``
 without a usable GPU raises RuntimeError (never a silent CPU fallback).
 
 Each ``add_triangles`` / ``add_spheres`` call adds one geometry and returns its id. The scene is
@@ -540,8 +543,8 @@ void register_module(nb::module_& m) {
 
   const float inf = INFINITY;
   nb::class_<RaycastingScene>(m, "RaycastingScene", kRaycastingSceneDoc)
-      .def(nb::init<unsigned, nb::handle, const std::string&, const std::string&>(), "nthreads"_a = 0,
-           "device"_a = "auto", "accel"_a = "bvh", "triangle"_a = "watertight")
+      .def(nb::init<unsigned, nb::handle, const std::string&, const std::string&, const std::string&>(), "nthreads"_a = 0,
+           "device"_a = "auto", "accel"_a = "bvh", "triangle"_a = "watertight", "builder"_a = "sah")
       .def_ro_static("INVALID_ID", &kInvalidId)
       .def("add_triangles", &RaycastingScene::add_triangles, "vertex_positions"_a, "triangle_indices"_a = nb::none(),
            "Adds a triangle mesh: vertex_positions float32 (N, 3), triangle_indices integer (M, 3) "

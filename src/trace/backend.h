@@ -3,6 +3,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <vector>
 
 #include "cutrace/trace/tracer.h"
 
@@ -25,5 +26,14 @@ class Backend {
 std::unique_ptr<Backend> make_cpu_backend(BuiltAccel built, const TraceOptions& opt);
 /// Throws cutrace::Error when CUDA is not usable (or the build has no CUDA).
 std::unique_ptr<Backend> make_cuda_backend(BuiltAccel built, const TraceOptions& opt);
+/// Builds opt.accel on the GPU (builds_on_device(opt)) over `prims` (id order) and traces there.
+std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPrim> prims, const TraceOptions& opt);
+
+/// Whether a CUDA Tracer builds its structure on the GPU: bvh, bvh-stackless and cwbvh with the
+/// lbvh or ploc builder.
+inline bool builds_on_device(const TraceOptions& opt) {
+  const bool binary = opt.accel == AccelKind::Bvh || opt.accel == AccelKind::BvhStackless || opt.accel == AccelKind::Cwbvh;
+  return opt.device == DeviceKind::Cuda && binary && opt.build.bvh_builder != BvhBuilder::Sah;
+}
 
 }  // namespace cutrace

@@ -16,6 +16,9 @@ std::string cuda_device_description() { return std::string("no usable CUDA devic
 std::unique_ptr<Backend> make_cuda_backend(BuiltAccel, const TraceOptions&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
+std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPrim>, const TraceOptions&) {
+  throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
+}
 Image render_cuda(const ShadingData&, const CameraFrame&, const RenderOptions&, RenderStats&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }

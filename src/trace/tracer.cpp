@@ -50,6 +50,10 @@ Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
     std::string why;
     if (!cuda_available(&why)) throw Error("CUDA device requested but none is usable: " + why);
   }
+  if (builds_on_device(opt)) {
+    backend_ = make_cuda_backend_built_on_device(scene.packed_primitives(), opt);
+    return;
+  }
   BuiltAccel built = build_accel(opt.accel, scene.packed_primitives(), opt.build);
   backend_ = opt.device == DeviceKind::Cuda ? make_cuda_backend(std::move(built), opt) : make_cpu_backend(std::move(built), opt);
 }

@@ -186,3 +186,16 @@ def test_torch_cpu_tensors_give_numpy(soup, rays):
     ans = scene.cast_rays(torch.from_numpy(rays))
     assert isinstance(ans["t_hit"], np.ndarray)
     np.testing.assert_array_equal(ans["t_hit"], scene.cast_rays(rays)["t_hit"])
+
+
+def test_every_bvh_builder_gives_the_same_hits(soup, rays):
+    ref = make_scene(*soup).cast_rays(rays)
+    for accel in ("bvh", "bvh-stackless", "cwbvh"):
+        for builder in ("lbvh", "ploc"):
+            scene = cutrace.RaycastingScene(device="cpu", accel=accel, builder=builder)
+            scene.add_triangles(*soup)
+            ans = scene.cast_rays(rays)
+            np.testing.assert_array_equal(ans["primitive_ids"], ref["primitive_ids"])
+            np.testing.assert_allclose(ans["t_hit"], ref["t_hit"], rtol=1e-6)
+    with pytest.raises(ValueError):
+        cutrace.RaycastingScene(device="cpu", builder="median")

@@ -149,6 +149,33 @@ TEST(Cli, InfoReportsStructureStatistics) {
   EXPECT_EQ(run_cli("info demo --accel octree").code, 1);
 }
 
+TEST(Cli, BvhBuildersInInfoRenderAndBench) {
+  const CliRun r = run_cli("info demo --accel bvh,cwbvh --builder sah,lbvh,ploc");
+  EXPECT_EQ(r.code, 0) << r.output;
+  for (const char* name : {"bvh/sah", "bvh/lbvh", "bvh/ploc", "cwbvh/ploc", "PLOC (radius 16"})
+    EXPECT_NE(r.output.find(name), std::string::npos) << name << "\n" << r.output;
+  EXPECT_EQ(run_cli("info demo --accel bvh --builder median").code, 1);
+  const fs::path d = temp_dir("builder");
+  const CliRun img = run_cli("render demo -o " + (d / "x.png").string() + " --width 16 --height 12 --device cpu -q --builder ploc");
+  EXPECT_EQ(img.code, 0) << img.output;
+  const fs::path out = d / "r.jsonl";
+  const CliRun b = run_cli("bench --scenes-dir " + cutrace::test::scenes_dir() +
+                           " --scene teapot --device cpu --accel bvh,grid --builder lbvh,ploc --width 32 --height 32 --runs 1 "
+                           "--validate 100 -o " + out.string());
+  ASSERT_EQ(b.code, 0) << b.output;
+  std::ifstream f(out);
+  std::string line, all;
+  size_t n = 0;
+  while (std::getline(f, line)) {
+    all += line;
+    ++n;
+  }
+  EXPECT_EQ(n, 3u);  // bvh with each builder, grid once
+  EXPECT_NE(all.find("\"builder\":\"ploc\""), std::string::npos) << all;
+  EXPECT_NE(all.find("\"builder\":null"), std::string::npos) << all;
+  fs::remove_all(d);
+}
+
 TEST(Cli, RendersWithEveryStructure) {
   const fs::path d = temp_dir("accel");
   for (const char* a : {"brute", "grid", "hgrid", "bvh", "bvh-stackless", "kdtree", "cwbvh"}) {

@@ -2,6 +2,7 @@
 // device entry points, kernel timing with events.
 #include <algorithm>
 
+#include "build/cuda/gpu_bvh_builder.h"
 #include "cutrace/trace/dispatch.h"
 #include "trace/backend.h"
 #include "trace/cuda/cuda_util.h"
@@ -20,9 +21,12 @@ class CudaBackend final : public Backend {
     blob_.allocate(built_.blob.size_bytes(), "acceleration structure");
     if (built_.blob.size_bytes()) blob_.upload(built_.blob.data(), built_.blob.size_bytes());
     cuda::check(cudaDeviceSynchronize(), "uploading the scene");
-    int sms = 0;
-    cuda::check(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, 0), "cudaDeviceGetAttribute");
-    persistent_blocks_ = uint32_t(sms) * 16u;
+    count_persistent_blocks();
+  }
+  /// A structure built on the device (build/cuda/gpu_bvh_builder.h): its arrays are used in place.
+  CudaBackend(cuda::DeviceBuiltAccel built, const TraceOptions& opt)
+      : opt_(opt), built_(std::move(built.host)), prims_(std::move(built.prims)), blob_(std::move(built.blob)) {
+    count_persistent_blocks();
   }
 
   void trace(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, TraversalStats* stats,
@@ -68,6 +72,12 @@ class CudaBackend final : public Backend {
   const AccelBuildStats& build_stats() const override { return built_.stats; }
 
  private:
+  void count_persistent_blocks() {
+    int sms = 0;
+    cuda::check(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, 0), "cudaDeviceGetAttribute");
+    persistent_blocks_ = uint32_t(sms) * 16u;
+  }
+
   /// Launches the query's kernel, or with `info` describes it.
   void launch(const cuda::LaunchArgs& args, KernelInfo* info) const {
     if (built_.kind == AccelKind::Brute) return cuda::launch_brute(opt_.mapping, opt_.triangle, args, persistent_blocks_, info);
@@ -93,6 +103,10 @@ class CudaBackend final : public Backend {
 
 std::unique_ptr<Backend> make_cuda_backend(BuiltAccel built, const TraceOptions& opt) {
   return std::make_unique<CudaBackend>(std::move(built), opt);
+}
+
+std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPrim> prims, const TraceOptions& opt) {
+  return std::make_unique<CudaBackend>(cuda::build_accel_on_device(opt.accel, std::move(prims), opt.build), opt);
 }
 
 }  // namespace cutrace
