@@ -26,6 +26,12 @@ ACCEL_ORDER = ["brute", "grid", "hgrid", "bvh", "bvh-stackless", "kdtree", "cwbv
 PEER_ACCELS = {"embree"}
 
 
+def accel_name(r):
+    """The structure, with its BVH builder when it is not the default SAH build ("bvh/ploc")."""
+    b = r.get("builder")
+    return r["accel"] + ("/" + b if b and b != "sah" else "")
+
+
 def load(folder):
     recs = []
     for path in sorted(glob.glob(os.path.join(folder, "*.jsonl"))):
@@ -123,10 +129,10 @@ def device_tables(recs):
             "rays", "image", "count", "threads", "ms (median)", "Mrays/s", "nodes/ray", "prims/ray"] + (
             ["intersect share"] if has_share else []) + ["build ms", "bytes", "valid", "commit", "date", "file"]
         rows = []
-        for r in sorted(rs, key=lambda r: (r["scene"], accel_key(r["accel"]), r["variant"], r.get("kernel_variant") or "",
+        for r in sorted(rs, key=lambda r: (r["scene"], accel_key(r["accel"]), accel_name(r), r["variant"], r.get("kernel_variant") or "",
                                            kind_key(r["ray_kind"]), r["width"])):
             threads = r["card"].rsplit(",", 1)[-1].replace("threads", "").strip() if device == "cpu" else "—"
-            row = [r["scene"], fmt(r["triangles"]), r["accel"], r["variant"]]
+            row = [r["scene"], fmt(r["triangles"]), accel_name(r), r["variant"]]
             row += [r.get("kernel_variant") or "—"] if has_kv else []
             row += [r["ray_kind"], f'{r["width"]}×{r["height"]}', fmt(r["rays"]), threads, fmt(r["ms_median"], 2),
                     rate_str(r.get("mrays_per_s")), fmt(r.get("nodes_per_ray"), 1), fmt(r.get("prims_per_ray"), 1)]
@@ -205,6 +211,114 @@ def peer_section(recs):
                           "cutrace CPU bvh Mrays/s", "cutrace ÷ peer", "peer build ms", "cutrace build ms",
                           "agreement", "cutrace CUDA bvh Mrays/s", "CUDA ÷ peer", "CUDA rays matched by", "commit",
                           "file"]), ""]
+    return lines
+
+
+# ---- the issue's targets and the lecture's analyses, from the records ----------------------------
+
+# (scene, ray kind) → floor in Mrays/s (H100, standard views at 1920×1080, best structure and variant);
+# the Dragon's floors are 0.7× the Conference's.
+TARGETS = {("conference", "primary"): 3000, ("conference", "shadow"): 3000, ("conference", "ao"): 3000,
+           ("conference", "diffuse"): 1000, ("dragon", "primary"): 2100, ("dragon", "shadow"): 2100,
+           ("dragon", "ao"): 2100, ("dragon", "diffuse"): 700}
+GPU_BUILD_TARGET_MS = {"dragon": 5.0}
+
+
+def variant_label(r):
+    kv = r.get("kernel_variant") or r["variant"]
+    return f"{accel_name(r)} · {kv}"
+
+
+def h100_full(recs):
+    return [r for r in recs if r["device"] == "cuda" and "H100" in r["card"] and r.get("mrays_per_s")
+            and (r["width"], r["height"]) == (1920, 1080) and r["validation"] == "ok" and not is_peer(r)]
+
+
+def analyses_section(recs):
+    cuda = h100_full(recs)
+    if not cuda:
+        return []
+    lines = ["## Targets (H100, standard views, 1920×1080)", "",
+             "The best validated record per scene and ray kind, over every structure, builder and kernel",
+             "organisation measured; *margin* is the rate over the floor.", ""]
+    rows = []
+    for (scene, kind), floor in TARGETS.items():
+        cand = [r for r in cuda if r["scene"] == scene and r["ray_kind"] == kind]
+        if not cand:
+            rows.append([scene, kind, fmt(floor), "—", "—", "not measured", "—", "—"])
+            continue
+        b = max(cand, key=lambda r: r["mrays_per_s"])
+        m = b["mrays_per_s"] / floor
+        rows.append([scene, kind, fmt(floor), rate_str(b["mrays_per_s"]), variant_label(b),
+                     "met" if m >= 1 else f"missed by {100 * (1 - m):.1f}%", f"{m:.2f}×", b["commit"]])
+    for scene, ms in GPU_BUILD_TARGET_MS.items():
+        builds = [r for r in recs if r["scene"] == scene and r.get("build_on_gpu") and "H100" in r["card"] and r.get("build_ms")]
+        if builds:
+            b = min(builds, key=lambda r: r["build_ms"])
+            rows.append([scene, f"GPU build ({b.get('builder')})", f"≤ {ms} ms", f'{b["build_ms"]:.2f} ms', accel_name(b),
+                         "met" if b["build_ms"] <= ms else f"missed by {100 * (b['build_ms'] / ms - 1):.0f}%",
+                         f'{ms / b["build_ms"]:.2f}×', b["commit"]])
+        else:
+            rows.append([scene, "GPU build", f"≤ {ms} ms", "—", "—", "not measured", "—", "—"])
+    lines += [table(rows, ["scene", "rays", "floor Mrays/s", "best Mrays/s", "structure · variant", "", "margin", "commit"]), ""]
+
+    # kernel organisations on the same rays
+    org = latest([r for r in cuda if r.get("kernel_variant") in ("megakernel", "persistent", "wavefront")],
+                 lambda r: (r["scene"], accel_name(r), r["ray_kind"], r["kernel_variant"]))
+    keys = sorted({(k[0], k[1], k[2]) for k in org}, key=lambda k: (k[0], accel_key(k[1].split("/")[0]), k[1], kind_key(k[2])))
+    rows = []
+    for sc, ac, kind in keys:
+        base = org.get((sc, ac, kind, "megakernel"))
+        if not base:
+            continue
+        cells = []
+        for kv in ("megakernel", "persistent", "wavefront"):
+            r = org.get((sc, ac, kind, kv))
+            cells.append(f'{rate_str(r["mrays_per_s"])} ({100 * r["mrays_per_s"] / base["mrays_per_s"]:.0f}%)' if r else "—")
+        if cells[1] == "—" and cells[2] == "—":
+            continue
+        rows.append([sc, ac, kind] + cells)
+    if rows:
+        lines += ["## Kernel organisations (the lecture's ray tracer architecture)", "",
+                  "Mrays/s on the same rays, and relative to the megakernel (one thread per ray, traversal and",
+                  "intersection in one kernel). *persistent*: a grid that fills the GPU once, each warp fetching 32",
+                  "rays at a time (Aila & Laine 2009); *wavefront*: traversal and intersection kernels with ray queues",
+                  "between them, each ray's stack in global memory (bvh only).", ""]
+        lines += [table(rows, ["scene", "structure", "rays", "megakernel", "persistent", "wavefront"]), ""]
+
+    # where the time goes: traversal vs intersection
+    sh = latest([r for r in cuda if r.get("intersect_share") is not None and r.get("kernel_variant") in (None, "megakernel")
+                 and r["scene"] in ("conference", "dragon")],
+                lambda r: (r["scene"], accel_name(r), r["ray_kind"]))
+    if sh:
+        accels = sorted({k[1] for k in sh}, key=lambda a: (accel_key(a.split("/")[0]), a))
+        rows = []
+        for sc in sorted({k[0] for k in sh}):
+            for ac in accels:
+                cells = [sh.get((sc, ac, k)) for k in KINDS]
+                if not any(cells):
+                    continue
+                rows.append([sc, ac] + [f'{100 * (1 - c["intersect_share"]):.0f}% / {100 * c["intersect_share"]:.0f}%' if c else "—"
+                                        for c in cells])
+        lines += ["## Where the time goes: traversal vs intersection (the lecture's 281K and 1.5M charts)", "",
+                  "Share of each ray's SM cycles (clock64 in the statistics pass of the megakernel) spent outside /",
+                  "inside leaf calls, summed over all rays: *traversal / intersection*. The lecture asked the same",
+                  "question (\"где узкое место?\") of its kd-tree on the Conference Room (281K triangles) and a",
+                  "1.5M-triangle scene of chairs, with traversal/intersection pie charts (its text gives no figures).", ""]
+        lines += [table(rows, ["scene", "structure"] + [f"{k}: trav / isect" for k in KINDS]), ""]
+
+    # BVH builders
+    bl = latest([r for r in cuda if r.get("builder") and r["accel"] == "bvh" and r["ray_kind"] == "primary"
+                 and r.get("kernel_variant") in (None, "megakernel")],
+                lambda r: (r["scene"], r["builder"]))
+    if len(bl) > 1:
+        rows = [[sc, b, "GPU" if r.get("build_on_gpu") else "host", fmt(r.get("build_ms"), 2), fmt(r.get("sah_cost"), 1),
+                 rate_str(r["mrays_per_s"]), r["commit"]]
+                for (sc, b), r in sorted(bl.items())]
+        lines += ["## BVH builders: host binned SAH vs LBVH and PLOC", "",
+                  "Build time (GPU builds: CUDA events around the build kernels; host: wall time on the device host's",
+                  "16 cores), SAH cost of the tree, and primary-ray rate with the stack traversal.", ""]
+        lines += [table(rows, ["scene", "builder", "built on", "build ms", "SAH cost", "primary Mrays/s", "commit"]), ""]
     return lines
 
 
@@ -385,6 +499,7 @@ def main():
         lines += ["## Plots", ""]
         for title, rel in plots:
             lines += [f"**{title}**", "", f"![{title}]({rel})", ""]
+    lines += analyses_section(recs)
     lines += peer_section(recs)
     lines += device_tables(recs)
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
