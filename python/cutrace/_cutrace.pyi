@@ -89,6 +89,7 @@ class RaycastingScene:
         accel: Literal["brute", "grid", "hgrid", "bvh", "bvh-stackless", "kdtree", "cwbvh"] = "bvh",
         triangle: Literal["watertight", "moller-trumbore", "lecture"] = "watertight",
         builder: Literal["sah", "lbvh", "ploc"] = "sah",
+        kernel: Literal["megakernel", "persistent", "wavefront"] = "megakernel",
     ) -> None: ...
     def add_triangles(self, vertex_positions: ArrayLike | Scene, triangle_indices: ArrayLike | None = None) -> int:
         """Adds a triangle mesh (float32 (N, 3) vertices, integer (M, 3) indices, or a Scene); returns its geometry id."""

@@ -140,8 +140,8 @@ constexpr Field kHitFields[] = {{"hits", DType::Float32, 4}};
 class RaycastingScene {
  public:
   RaycastingScene(unsigned nthreads, nb::handle device, const std::string& accel, const std::string& triangle,
-                  const std::string& builder)
-      : scene_(make_options(nthreads, device, accel, triangle, builder)) {}
+                  const std::string& builder, const std::string& kernel)
+      : scene_(make_options(nthreads, device, accel, triangle, builder, kernel)) {}
 
   uint32_t add_triangles(nb::handle vertices, nb::handle triangles) {
     if (triangles.is_none()) {
@@ -251,9 +251,14 @@ class RaycastingScene {
 
  private:
   static TraceOptions make_options(unsigned nthreads, nb::handle device, const std::string& accel,
-                                   const std::string& triangle, const std::string& builder) {
+                                   const std::string& triangle, const std::string& builder, const std::string& kernel) {
     TraceOptions o;
     o.accel = parse_or_value_error([&] { return parse_accel(accel); });
+    o.kernel = parse_or_value_error([&] { return parse_trace_kernel(kernel); });
+    if (o.kernel == TraceKernel::Wavefront && o.accel != AccelKind::Bvh)
+      throw nb::value_error("kernel='wavefront' exists for accel='bvh' only");
+    if (o.kernel != TraceKernel::Megakernel && o.accel == AccelKind::Brute)
+      throw nb::value_error("accel='brute' takes kernel='megakernel' only");
     o.build.bvh_builder = parse_or_value_error([&] { return parse_bvh_builder(builder); });
     o.triangle = parse_or_value_error([&] { return parse_triangle_algo(triangle); });
     if (o.accel != AccelKind::Brute && o.triangle != TriangleAlgo::Watertight)
@@ -437,7 +442,9 @@ const char* kRaycastingSceneDoc = R"(Ray casting queries on cutrace's engine, wi
 ``RaycastingScene(nthreads=0, device="auto", accel="bvh")`` — ``device`` is "cpu", "cuda" or
 "auto" (CUDA when usable; Open3D's "CPU:0" / "CUDA:0" are accepted); ``accel`` one of brute,
 grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh; ``builder`` how bvh, bvh-stackless and cwbvh build their
-binary BVH: "sah" (host), "lbvh" or "ploc" (on the GPU with device="cuda"); ``nthreads`` the CPU threads (0 = all). ``device="cuda"``
+binary BVH: "sah" (host), "lbvh" or "ploc" (on the GPU with device="cuda"); ``kernel`` how a query is organised
+on the GPU: "megakernel" (one thread per ray), "persistent" (warps fetch rays from a counter) or "wavefront"
+(bvh only: traversal and intersection kernels with ray queues); ``nthreads`` the CPU threads (0 = all). ``device="cuda"``
 without a usable GPU raises RuntimeError (never a silent CPU fallback).
 
 Each ``add_triangles`` / ``add_spheres`` call adds one geometry and returns its id. The scene is
@@ -543,8 +550,9 @@ void register_module(nb::module_& m) {
 
   const float inf = INFINITY;
   nb::class_<RaycastingScene>(m, "RaycastingScene", kRaycastingSceneDoc)
-      .def(nb::init<unsigned, nb::handle, const std::string&, const std::string&, const std::string&>(), "nthreads"_a = 0,
-           "device"_a = "auto", "accel"_a = "bvh", "triangle"_a = "watertight", "builder"_a = "sah")
+      .def(nb::init<unsigned, nb::handle, const std::string&, const std::string&, const std::string&, const std::string&>(),
+           "nthreads"_a = 0, "device"_a = "auto", "accel"_a = "bvh", "triangle"_a = "watertight", "builder"_a = "sah",
+           "kernel"_a = "megakernel")
       .def_ro_static("INVALID_ID", &kInvalidId)
       .def("add_triangles", &RaycastingScene::add_triangles, "vertex_positions"_a, "triangle_indices"_a = nb::none(),
            "Adds a triangle mesh: vertex_positions float32 (N, 3), triangle_indices integer (M, 3) "

@@ -199,3 +199,19 @@ def test_every_bvh_builder_gives_the_same_hits(soup, rays):
             np.testing.assert_allclose(ans["t_hit"], ref["t_hit"], rtol=1e-6)
     with pytest.raises(ValueError):
         cutrace.RaycastingScene(device="cpu", builder="median")
+
+
+def test_every_kernel_organisation_gives_the_same_hits(soup, rays):
+    ref = make_scene(*soup).cast_rays(rays)
+    ref_occ = make_scene(*soup).test_occlusions(rays)
+    for accel, kernel in (("bvh", "persistent"), ("bvh", "wavefront"), ("kdtree", "persistent")):
+        scene = cutrace.RaycastingScene(device="cpu", accel=accel, kernel=kernel)
+        scene.add_triangles(*soup)
+        ans = scene.cast_rays(rays)
+        np.testing.assert_array_equal(ans["primitive_ids"], ref["primitive_ids"])
+        np.testing.assert_array_equal(ans["t_hit"], ref["t_hit"])
+        np.testing.assert_array_equal(scene.test_occlusions(rays), ref_occ)
+    with pytest.raises(ValueError):
+        cutrace.RaycastingScene(device="cpu", accel="grid", kernel="wavefront")
+    with pytest.raises(ValueError):
+        cutrace.RaycastingScene(device="cpu", kernel="fastest")
