@@ -177,7 +177,8 @@ def peer_rows(recs):
         gpu = [r for r in recs if not is_peer(r) and r["device"] == "cuda" and r.get("mrays_per_s") and same_rays(r, p)]
         cpu_bvh = max((r for r in cpu if r["accel"] == "bvh"), key=lambda r: r["date"], default=None)
         cpu_best = max(cpu, key=lambda r: r["mrays_per_s"], default=None)
-        gpu_bvh = max((r for r in gpu if r["accel"] == "bvh"), key=lambda r: r["date"], default=None)
+        # cutrace's fastest validated CUDA figure on the same rays (any structure, builder, kernel)
+        gpu_bvh = max(gpu, key=lambda r: r["mrays_per_s"], default=None)
         rows.append({"peer": p, "cpu_bvh": cpu_bvh, "cpu_best": cpu_best, "gpu_bvh": gpu_bvh})
     return rows
 
@@ -191,7 +192,8 @@ def peer_section(recs):
              "(agreement: both miss, or both hit with t within 1e-4 relative; shadow/ao: the same occlusion bit).",
              "`bench/peer_session.sh` runs it all; `bench/peers/stage.sh` stages the binaries with their libraries.",
              "The peer's fastest validated configuration is shown (query API, build quality); every configuration",
-             "is in the CPU tables below. *cutrace ÷ peer* is cutrace's CPU BVH over the peer on the same card.", ""]
+             "is in the CPU tables below. *cutrace ÷ peer* is cutrace's CPU BVH over the peer on the same card;",
+             "*CUDA ÷ peer* is cutrace's fastest CUDA record on the same rays (its rays digest matches) over the peer.", ""]
     if not rows:
         return lines + ["No peer records yet: run `bench/peer_session.sh` (see bench/peers/stage.sh) and copy its",
                         "result files to `bench/results/`.", ""]
@@ -206,10 +208,10 @@ def peer_section(recs):
                     rate_str(p["mrays_per_s"]), rate_str(c["mrays_per_s"]) if c else "—", ratio,
                     fmt(p.get("build_ms"), 1), fmt(c.get("build_ms"), 1) if c else "—",
                     f'{100 * p["agreement"]:.3f}%' if p.get("agreement") is not None else "—",
-                    rate_str(g["mrays_per_s"]) if g else "—", gpu_ratio, digest, p["commit"], p["_file"]])
+                    f'{rate_str(g["mrays_per_s"])} ({variant_label(g)})' if g else "—", gpu_ratio, digest, p["commit"], p["_file"]])
     lines += [table(out, ["scene", "rays", "image", "count", "CPU", "threads", "peer", "peer config", "peer Mrays/s",
                           "cutrace CPU bvh Mrays/s", "cutrace ÷ peer", "peer build ms", "cutrace build ms",
-                          "agreement", "cutrace CUDA bvh Mrays/s", "CUDA ÷ peer", "CUDA rays matched by", "commit",
+                          "agreement", "cutrace CUDA best Mrays/s (structure · variant)", "CUDA ÷ peer", "CUDA rays matched by", "commit",
                           "file"]), ""]
     return lines
 
@@ -454,7 +456,7 @@ def plot_peers(recs, path):
             kinds = [x["peer"]["ray_kind"] for x in rs]
             bars = [("cutrace CPU bvh", [x["cpu_bvh"]["mrays_per_s"] if x["cpu_bvh"] else 0 for x in rs]),
                     (f'{rs[0]["peer"]["accel"] if rs else "peer"} (fastest config)', [x["peer"]["mrays_per_s"] for x in rs]),
-                    ("cutrace CUDA bvh", [x["gpu_bvh"]["mrays_per_s"] if x["gpu_bvh"] else 0 for x in rs])]
+                    ("cutrace CUDA (fastest structure)", [x["gpu_bvh"]["mrays_per_s"] if x["gpu_bvh"] else 0 for x in rs])]
             bw = 0.27
             for i, (label, ys) in enumerate(bars):
                 ax.bar([k + (i - 1) * bw for k in range(len(kinds))], ys, bw, label=label)

@@ -45,8 +45,13 @@ CT_HDI Aabb prim_aabb(const PackedPrim& p) {
 }
 
 /// The box builders see: prim_aabb, or the empty box when it is not finite (NaN/Inf vertices or
-/// radius: never hit, and must not stretch the nodes above).
-CT_HDI Aabb finite_or_empty(const Aabb& b) { return is_finite(b.lo) && is_finite(b.hi) ? b : Aabb{}; }
+/// radius: never hit, and must not stretch the nodes above). Zeros are made +0 (x + 0 is +0 for
+/// x = −0): fminf/fmaxf may return either zero of (+0, −0), and host and device libraries differ,
+/// so without it a tree built on the GPU could differ from the host's in the sign of a zero plane.
+CT_HDI Aabb finite_or_empty(const Aabb& b) {
+  if (!(is_finite(b.lo) && is_finite(b.hi))) return Aabb{};
+  return Aabb{b.lo + Vec3f(0.f), b.hi + Vec3f(0.f)};
+}
 CT_HDI Aabb prim_build_box(const PackedPrim& p) { return finite_or_empty(prim_aabb(p)); }
 
 CT_HDI uint32_t clz32(uint32_t x) {
