@@ -10,11 +10,6 @@
 namespace cutrace::cuda {
 
 constexpr int kTraceBlock = 128;
-/// Persistent kernels ask the compiler for at least this many resident blocks per SM (48 warps:
-/// ≤ 40 registers a thread). Their grid is sized from the occupancy they get, so trading registers
-/// for resident warps that hide memory latency is theirs to make; the megakernel keeps the
-/// compiler's own choice, so the two can be compared.
-constexpr int kPersistentMinBlocks = 12;
 
 template <class Accel, TriangleAlgo A, bool AnyHit, bool Stats>
 __global__ void __launch_bounds__(kTraceBlock) trace_kernel(typename Accel::View view, const PackedPrim* prims, const Ray* rays,
@@ -29,7 +24,7 @@ __global__ void __launch_bounds__(kTraceBlock) trace_kernel(typename Accel::View
 /// Persistent threads: each warp takes the next 32 rays (one atomic per warp) until none are left.
 /// `next` must be 0 at launch.
 template <class Accel, TriangleAlgo A, bool AnyHit>
-__global__ void __launch_bounds__(kTraceBlock, kPersistentMinBlocks) trace_persistent_kernel(typename Accel::View view, const PackedPrim* prims,
+__global__ void __launch_bounds__(kTraceBlock) trace_persistent_kernel(typename Accel::View view, const PackedPrim* prims,
                                                                         const Ray* rays, uint32_t n, Hit* hits, uint8_t* occ,
                                                                         uint32_t* next) {
   const uint32_t lane = threadIdx.x & 31u;
