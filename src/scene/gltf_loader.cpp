@@ -235,9 +235,11 @@ class GltfReader {
 }  // namespace
 
 Scene load_gltf(const std::string& path) {
-  const std::string data = detail::read_file(path);
+  return load_gltf_from_memory(detail::read_file(path), path, detail::parent_folder(path));
+}
+
+Scene load_gltf_from_memory(std::string_view data, const std::string& path, const std::string& folder) {
   if (data.size() > UINT32_MAX) throw Error(path, 0, "file larger than 4 GiB");
-  const std::string folder = detail::parent_folder(path);
   SandboxedFiles files{fs::weakly_canonical(fs::absolute(folder))};
   tinygltf::TinyGLTF gltf;
   gltf.SetFsCallbacks(

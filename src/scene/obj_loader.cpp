@@ -130,10 +130,9 @@ class MtlParser {
 
 class ObjParser {
  public:
-  explicit ObjParser(const std::string& path) : path_(path), folder_(detail::parent_folder(path)) {}
+  ObjParser(const std::string& name, const std::string& folder) : path_(name), folder_(folder) {}
 
-  Scene parse() {
-    const std::string text = detail::read_file(path_);
+  Scene parse(std::string_view text) {
     detail::LineCursor lines(text);
     std::string_view line;
     while (lines.next(&line)) {
@@ -291,6 +290,12 @@ class ObjParser {
 
 }  // namespace
 
-Scene load_obj(const std::string& path) { return ObjParser(path).parse(); }
+Scene load_obj_from_memory(std::string_view data, const std::string& name, const std::string& folder) {
+  return ObjParser(name, folder).parse(data);
+}
+
+Scene load_obj(const std::string& path) {
+  return load_obj_from_memory(detail::read_file(path), path, detail::parent_folder(path));
+}
 
 }  // namespace cutrace

@@ -413,8 +413,9 @@ class PlyBody {
 
 }  // namespace
 
-Scene load_ply(const std::string& path) {
-  const std::string data = detail::read_file(path);
+Scene load_ply(const std::string& path) { return load_ply_from_memory(detail::read_file(path), path); }
+
+Scene load_ply_from_memory(std::string_view data, const std::string& path) {
   const PlyHeader h = parse_header(path, data);
   check_counts(path, h, data.size() - h.data_offset);
   if (h.format == PlyFormat::Ascii) {

@@ -31,12 +31,12 @@ void Scene::append(const Scene& o) {
   std::vector<uint32_t> remap(o.materials.size());
   for (size_t m = 0; m < o.materials.size(); ++m) remap[m] = add_material(o.material_names[m], o.materials[m]);
   positions.insert(positions.end(), o.positions.begin(), o.positions.end());
-  for (uint32_t idx : o.indices) indices.push_back(idx + vbase);
-  if (!normals.empty() || !o.normals.empty()) {  // keep corner normals aligned with triangles
-    normals.resize(3 * size_t(num_triangles()), Vec3f(0.f));
+  if (!normals.empty() || !o.normals.empty()) {  // keep corner normals aligned with triangle corners
+    normals.resize(indices.size(), Vec3f(0.f));   // zero ("none") for this scene's corners without
     if (o.normals.empty()) normals.resize(normals.size() + o.indices.size(), Vec3f(0.f));
     else normals.insert(normals.end(), o.normals.begin(), o.normals.end());
   }
+  for (uint32_t idx : o.indices) indices.push_back(idx + vbase);
   for (uint32_t m : o.tri_material) tri_material.push_back(remap[m]);
   spheres.insert(spheres.end(), o.spheres.begin(), o.spheres.end());
   for (uint32_t m : o.sphere_material) sphere_material.push_back(remap[m]);

@@ -26,7 +26,7 @@ FileLoader mesh_loader(const std::string& ext) {
 
 /// "file:line:column: JSON syntax error: what" from nlohmann's byte offset (1-based, the byte
 /// at which the parser stopped).
-Error syntax_error(const std::string& path, const std::string& text, const json::parse_error& e) {
+Error syntax_error(const std::string& path, std::string_view text, const json::parse_error& e) {
   const size_t offset = std::min<size_t>(e.byte > 0 ? e.byte - 1 : 0, text.size());
   const size_t line = 1 + static_cast<size_t>(std::count(text.begin(), text.begin() + long(offset), '\n'));
   const size_t newline = offset == 0 ? std::string::npos : text.rfind('\n', offset - 1);
@@ -39,17 +39,34 @@ Error syntax_error(const std::string& path, const std::string& text, const json:
   return Error(path + ":" + std::to_string(line) + ":" + std::to_string(column) + ": JSON syntax error: " + what);
 }
 
+/// "file:line:column: JSON error: what" for the other errors nlohmann's parser throws (a number
+/// too large for a double: "number overflow parsing '1e999'"), placed at the first occurrence of
+/// the quoted token where the message has one.
+Error number_error(const std::string& path, std::string_view text, const json::exception& e) {
+  std::string what = e.what();
+  const size_t bracket = what.find("] ");
+  if (what.rfind("[json.exception.", 0) == 0 && bracket != std::string::npos) what = what.substr(bracket + 2);
+  const size_t q1 = what.find('\''), q2 = q1 == std::string::npos ? q1 : what.find('\'', q1 + 1);
+  const size_t at = q2 == std::string::npos || q2 == q1 + 1 ? std::string::npos : text.find(what.substr(q1 + 1, q2 - q1 - 1));
+  if (at == std::string::npos) return Error(path, 0, "JSON error: " + what);
+  const size_t line = 1 + static_cast<size_t>(std::count(text.begin(), text.begin() + long(at), '\n'));
+  const size_t newline = at == 0 ? std::string::npos : text.rfind('\n', at - 1);
+  const size_t column = newline == std::string::npos ? at + 1 : at - newline;
+  return Error(path + ":" + std::to_string(line) + ":" + std::to_string(column) + ": JSON error: " + what);
+}
+
 class JsonSceneReader {
  public:
-  explicit JsonSceneReader(const std::string& path) : path_(path), folder_(detail::parent_folder(path)) {}
+  JsonSceneReader(const std::string& name, const std::string& folder) : path_(name), folder_(folder) {}
 
-  Scene read() {
-    const std::string text = detail::read_file(path_);
+  Scene read(std::string_view text) {
     json root;
     try {
       root = json::parse(text, nullptr, true, /*ignore_comments=*/true);
     } catch (const json::parse_error& e) {
       throw syntax_error(path_, text, e);
+    } catch (const json::exception& e) {  // a number beyond double's range (out_of_range 406)
+      throw number_error(path_, text, e);
     }
     check_keys(root, "(top level)",
                {"camera", "lights", "ambient", "background", "materials", "meshes", "spheres", "demo"});
@@ -278,7 +295,13 @@ class JsonSceneReader {
 
 }  // namespace
 
-Scene load_scene_json(const std::string& path) { return JsonSceneReader(path).read(); }
+Scene load_scene_json_from_memory(std::string_view data, const std::string& name, const std::string& folder) {
+  return JsonSceneReader(name, folder).read(data);
+}
+
+Scene load_scene_json(const std::string& path) {
+  return load_scene_json_from_memory(detail::read_file(path), path, detail::parent_folder(path));
+}
 
 Scene load_scene(const std::string& path) {
   if (path == "demo") return demo_scene();

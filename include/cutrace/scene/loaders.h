@@ -5,6 +5,7 @@
 /// Non-finite vertices are dropped with the triangles that use them and counted in Scene::stats.
 
 #include <string>
+#include <string_view>
 
 #include "cutrace/scene/scene.h"
 
@@ -24,6 +25,19 @@ Scene load_gltf(const std::string& path);
 /// cutrace's JSON scene description (docs/scene_format.md): camera, lights, materials, meshes by
 /// path (relative to the JSON file) with transforms, spheres.
 Scene load_scene_json(const std::string& path);
+/// \name Loading from memory
+/// The same loaders over a file's bytes already in memory (what the path versions do after reading
+/// the file). `name` stands for the file in error messages ("scene.obj:12: ..."); `folder` is where
+/// relative references resolve: OBJ `mtllib`, glTF buffer URIs (which must stay inside it) and the
+/// JSON scene's mesh paths. The path versions pass the file's own folder.
+/// @{
+Scene load_obj_from_memory(std::string_view data, const std::string& name, const std::string& folder);
+Scene load_ply_from_memory(std::string_view data, const std::string& name);
+/// `data` is a .glb when it starts with the magic "glTF", else glTF JSON.
+Scene load_gltf_from_memory(std::string_view data, const std::string& name, const std::string& folder);
+Scene load_scene_json_from_memory(std::string_view data, const std::string& name, const std::string& folder);
+/// @}
+
 /// Dispatch on the extension: .obj .ply .gltf .glb .json; `demo` (no file) is the built-in scene.
 Scene load_scene(const std::string& path);
 /// The built-in demo: a Cornell-box-like room, a mirror sphere, a glass sphere and a triangle mesh
