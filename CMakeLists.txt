@@ -82,6 +82,16 @@ if(CUTRACE_PYTHON)
   add_subdirectory(python)
 endif()
 
+# ---- loader fuzzing (tests/fuzz, docs/fuzzing.md): libFuzzer harnesses, clang only, in a build
+# folder of their own (tests/fuzz/run_fuzz.sh configures one)
+option(CUTRACE_FUZZ "Build the libFuzzer harnesses of the scene loaders (clang)" OFF)
+if(CUTRACE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "CUTRACE_FUZZ=ON needs clang (configure with CC=clang CXX=clang++)")
+  endif()
+  add_subdirectory(tests/fuzz)
+endif()
+
 # ---- tests
 option(CUTRACE_TESTS "Build the tests" ON)
 if(CUTRACE_TESTS)

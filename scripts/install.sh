@@ -10,7 +10,8 @@ cd "$(dirname "$0")/.."
 BUILD_DIR=${CUTRACE_BUILD_DIR:-build}
 
 PACKAGES=(cmake ninja-build g++ pkg-config zlib1g-dev nlohmann-json3-dev libcli11-dev libtinygltf-dev
-          libstb-dev libtinyexr-dev libgtest-dev python3 python3-dev python3-pip)
+          libstb-dev libtinyexr-dev libgtest-dev python3 python3-dev python3-pip
+          clang libclang-rt-14-dev)  # clang + its fuzzer/sanitizer runtime: the loader fuzzers (tests/fuzz)
 if [ "${CUTRACE_SKIP_APT:-0}" != 1 ]; then
   missing=()
   for p in "${PACKAGES[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done

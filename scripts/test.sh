@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # Runs every test: builds what changed, then the C++ suites through CTest (the GPU suite skips
-# itself without a usable CUDA device), then the Python package's tests with pytest (its module
-# built in the same build folder, CUDA tests skipped without a device). Run scripts/install.sh once first.
+# itself without a usable CUDA device), then a short run of the loader fuzzers (tests/fuzz/run_fuzz.sh,
+# clang + libFuzzer with ASan/UBSan in build-fuzz; fails when clang is missing), then the Python
+# package's tests with pytest (its module built in the same build folder, CUDA tests skipped without
+# a device). Run scripts/install.sh once first.
 #   CUTRACE_SCENES=/path/to/scenes   where the shared scenes are (default: ../shared/scenes)
+#   CUTRACE_FUZZ_SECONDS=N           seconds per fuzzer (default 20)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD_DIR=${CUTRACE_BUILD_DIR:-build}
@@ -12,5 +15,6 @@ PY_ARGS=(-DCUTRACE_PYTHON=ON "-DPython_EXECUTABLE=$(command -v python3)")
 grep -q '^CUTRACE_PYTHON:BOOL=ON' "$BUILD_DIR/CMakeCache.txt" || cmake -S . -B "$BUILD_DIR" "${PY_ARGS[@]}"
 cmake --build "$BUILD_DIR" -j"$(nproc)"
 ctest --test-dir "$BUILD_DIR" --output-on-failure
+tests/fuzz/run_fuzz.sh "${CUTRACE_FUZZ_SECONDS:-20}"
 # the package as staged by the build: $BUILD_DIR/python/cutrace (module, .py files, the CLI)
 PYTHONPATH="$(cd "$BUILD_DIR" && pwd)/python${PYTHONPATH:+:$PYTHONPATH}" python3 -m pytest tests/python -q
