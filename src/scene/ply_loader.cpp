@@ -1,6 +1,7 @@
 // PLY loader (ASCII, binary little- and big-endian). The header is parsed first and every declared
 // count is checked against the bytes the file actually has before anything is allocated; the
 // elements are then read in order by one loop templated on the encoding.
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 
@@ -128,16 +129,18 @@ PlyHeader parse_header(const std::string& path, std::string_view text) {
 
 /// Rejects headers whose counts cannot fit in the data that follows, before anything is allocated:
 /// binary entries need at least their fixed-size properties plus one count per list; ASCII entries
-/// at least two characters ("0 ") per property.
+/// at least two characters ("0 ") per property, but for the last number of the file, which needs
+/// no separator after it.
 void check_counts(const std::string& path, const PlyHeader& h, uint64_t data_bytes) {
   long double before = 0;  // long double: counts up to 2^63 times sizes never overflow
+  const long double available = static_cast<long double>(data_bytes) + (h.format == PlyFormat::Ascii ? 1 : 0);
   for (const PlyElement& e : h.elements) {
     uint64_t per_entry = 0;
     for (const PlyProperty& p : e.props) {
       per_entry += h.format == PlyFormat::Ascii ? 2 : type_size(p.is_list ? p.count_type : p.type);
     }
     const long double needed = static_cast<long double>(e.count) * per_entry;
-    if (before + needed > static_cast<long double>(data_bytes)) {
+    if (before + needed > available) {
       const std::string prior =
           before > 0 ? " after the " + format_number(static_cast<double>(before)) + " of the elements before it" : "";
       throw Error(path, e.line,
@@ -371,8 +374,13 @@ class PlyBody {
       if (p.is_list && (p.name == "vertex_indices" || p.name == "vertex_index")) slot = static_cast<int>(k);
     }
     if (slot < 0) throw Error(path_, e.line, "element face needs a list property vertex_indices or vertex_index");
-    scene_.indices.reserve(3 * e.count);
-    scene_.tri_material.reserve(e.count);
+    // room for the faces the remaining data can hold (a count and 3 indices each), whatever the
+    // header declares: what grows beyond is paid for by the bytes actually read
+    const PlyProperty& list = e.props[static_cast<size_t>(slot)];
+    const uint64_t min_face = Reader::item_bytes(list.count_type) + 3 * Reader::item_bytes(list.type);
+    const uint64_t faces = std::min<uint64_t>(e.count, in_.remaining() / min_face);
+    scene_.indices.reserve(3 * faces);
+    scene_.tri_material.reserve(faces);
     std::vector<uint32_t> poly;
     for (uint64_t i = 0; i < e.count; ++i) {
       for (size_t k = 0; k < e.props.size(); ++k) {

@@ -270,7 +270,13 @@ class JsonSceneReader {
       m.material_names = {scene_.material_names[override_mat]};
       std::fill(m.tri_material.begin(), m.tri_material.end(), 0u);
     }
-    if (xf) detail::transform_scene(&m, *xf);
+    if (xf) {
+      // a transform can take vertices beyond float's range (dropped, as loaders drop NaN/Inf) and
+      // flatten triangles (recounted)
+      detail::transform_scene(&m, *xf);
+      m.stats.degenerate_triangles = 0;
+      detail::finalize_mesh(&m);
+    }
     scene_.append(m);
   }
 
