@@ -169,6 +169,36 @@ TEST_F(ObjLoader, IndexErrorsNameFileAndLine) {
                {"ref4.obj:4:", "malformed face vertex"});
 }
 
+TEST_F(ObjLoader, IndexZeroAndFarNegativeIndicesAreRejected) {
+  // attack shapes of the fuzzing issue: index 0, indices far below -count (down to INT64_MIN, whose
+  // negation overflows), beyond 2^32 and beyond int64, for positions and normals
+  const std::string verts = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\n";
+  const auto obj = [&](const std::string& face) { return write("attack.obj", verts + face + "\n"); };
+  expect_error([&] { load_obj(obj("f 1 2 0")); }, {"attack.obj:5:", "vertex index 0 (OBJ indices start at 1)"});
+  expect_error([&] { load_obj(obj("f 1//0 2 3")); }, {"attack.obj:5:", "normal index 0"});
+  expect_error([&] { load_obj(obj("f 1 2 -9223372036854775808")); },
+               {"attack.obj:5:", "vertex index -9223372036854775808 out of range (only 3 vertices so far)"});
+  expect_error([&] { load_obj(obj("f 1 2 -4294967296")); }, {"attack.obj:5:", "vertex index -4294967296 out of range"});
+  expect_error([&] { load_obj(obj("f 1 2 -4294967299")); }, {"attack.obj:5:", "vertex index -4294967299 out of range"});
+  expect_error([&] { load_obj(obj("f 1//-9223372036854775808 2 3")); },
+               {"attack.obj:5:", "normal index -9223372036854775808 out of range (only 1 normals so far)"});
+  expect_error([&] { load_obj(obj("f 1 2 4294967296")); }, {"attack.obj:5:", "vertex index 4294967296 out of range"});
+  expect_error([&] { load_obj(obj("f 1 2 4294967295")); },
+               {"attack.obj:5:", "vertex index 4294967295 out of range (the file has 3 vertices)"});
+  expect_error([&] { load_obj(obj("f 1 2 99999999999999999999")); },
+               {"attack.obj:5:", "malformed face vertex '99999999999999999999'"});
+  expect_error([&] { load_obj(obj("f 1 2 -99999999999999999999")); }, {"attack.obj:5:", "malformed face vertex"});
+}
+
+TEST_F(ObjLoader, FromMemoryNamesTheGivenFileAndResolvesInTheGivenFolder) {
+  write("lib/m.mtl", "newmtl red\nKd 1 0 0\n");
+  const Scene s = load_obj_from_memory("mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl red\nf 1 2 3\n", "mem.obj",
+                                       (dir_ / "lib").string());
+  ASSERT_EQ(s.num_triangles(), 1u);
+  expect_vec(material_named(s, "red").diffuse, Vec3f(1.f, 0.f, 0.f));
+  expect_error([] { load_obj_from_memory("v 0 0 0\nf 1 1 0\n", "mem.obj", "."); }, {"mem.obj:2:", "index 0"});
+}
+
 TEST_F(ObjLoader, VertexNormalsBecomeCornerNormals) {
   const std::string text =
       "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n"
@@ -262,6 +292,61 @@ TEST_F(PlyLoader, NegativeAndHugeListCounts) {
         load_ply(write("huge.ply", hu + three_vertices() + bytes<uint32_t>(4000000000u) + std::string(12, '\0')));
       },
       {"huge.ply", "face 0: list count 4000000000 exceeds the remaining data"});
+}
+
+TEST_F(PlyLoader, AttackCountsAsciiAndBinary) {
+  // counts beyond int64 and up to 2^63-1 in the header: rejected before anything is allocated
+  expect_error([&] { load_ply(write("big.ply", "ply\nformat ascii 1.0\nelement vertex 99999999999999999999\nend_header\n")); },
+               {"big.ply:3:", "malformed element line"});
+  expect_error(
+      [&] {
+        load_ply(write("max.ply", std::string(kHeader3).replace(std::string(kHeader3).find("vertex 3"), 8,
+                                                                "vertex 9223372036854775807") +
+                                      "end_header\n" + three_vertices()));
+      },
+      {"max.ply:3:", "element 'vertex' declares 9223372036854775807 entries", "file has 36 bytes"});
+  // ASCII lists: negative and huge counts
+  const std::string h =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+      "element face 1\nproperty list %s int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n";
+  const auto ascii = [&](const char* count_type, const std::string& face) {
+    std::string text = h;
+    text.replace(text.find("%s"), 2, count_type);
+    return write("list.ply", text + face + "\n");
+  };
+  expect_error([&] { load_ply(ascii("char", "-1 0 1 2")); }, {"list.ply:13:", "face 0: negative list count -1"});
+  expect_error([&] { load_ply(ascii("int", "-2147483648 0 1 2")); }, {"list.ply:13:", "negative list count -2147483648"});
+  expect_error([&] { load_ply(ascii("uchar", "-1 0 1 2")); }, {"list.ply:13:", "face 0: malformed integer '-1'"});
+  expect_error([&] { load_ply(ascii("uint", "4294967295 0 1 2")); },
+               {"list.ply:13:", "face 0: list count 4294967295 exceeds the remaining data"});
+  expect_error([&] { load_ply(ascii("uint", "4294967296 0 1 2")); }, {"list.ply:13:", "malformed integer '4294967296'"});
+  // binary: a negative int32 count, and a huge count in an element that is only skipped
+  const std::string hi = std::string(kHeader3) + "element face 1\nproperty list int int vertex_indices\nend_header\n";
+  expect_error([&] { load_ply(write("neg32.ply", hi + three_vertices() + bytes<int32_t>(INT32_MIN) + std::string(12, '\0'))); },
+               {"neg32.ply", "face 0: negative list count -2147483648"});
+  const std::string hx =
+      std::string(kHeader3) + "element extra 1\nproperty list uint float values\nend_header\n";
+  expect_error([&] { load_ply(write("skip.ply", hx + three_vertices() + bytes<uint32_t>(UINT32_MAX) + std::string(8, '\0'))); },
+               {"skip.ply", "extra 0: list count 4294967295 exceeds the remaining data"});
+}
+
+TEST_F(PlyLoader, AsciiWithoutFinalNewline) {
+  // the last number needs no separator: 5 bytes hold one vertex (the size check counts 2 per number)
+  const Scene s = load_ply(write("nonl.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                                             "property float z\nend_header\n0 0 7"));
+  ASSERT_EQ(s.positions.size(), 1u);
+  expect_vec(s.positions[0], Vec3f(0.f, 0.f, 7.f));
+}
+
+TEST_F(PlyLoader, FromMemoryNamesTheGivenFile) {
+  std::string text;
+  {
+    std::ifstream in(data_path("tetra_le.ply"), std::ios::binary);
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  expect_tetra(load_ply_from_memory(text, "mem.ply"));
+  expect_error([] { load_ply_from_memory("ply\nformat ascii 1.0\nelement vertex 5\n", "mem.ply"); },
+               {"mem.ply", "missing end_header"});
 }
 
 TEST_F(PlyLoader, IndexOutOfRangeNamesTheFace) {
@@ -386,6 +471,64 @@ std::string make_glb() {
          bytes(static_cast<uint32_t>(bin.size())) + std::string("BIN\0", 4) + bin;
 }
 
+/// external.gltf with its buffer URI replaced by `uri`.
+std::string external_gltf_with_uri(const std::string& uri) {
+  std::string text;
+  std::ifstream in(data_path("external.gltf"));
+  text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  text.replace(text.find("\"external.bin\""), std::strlen("\"external.bin\""), "\"" + uri + "\"");
+  return text;
+}
+
+TEST_F(GltfLoader, AttackUrisReadNothingOutsideTheSceneFolder) {
+  // a valid buffer beside the scene folder: every URI that reaches it must be refused
+  std::string bin;
+  {
+    std::ifstream in(data_path("external.bin"), std::ios::binary);
+    bin.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  const std::string outside = write("secret.bin", bin);
+  write("scene/inside.bin", bin);
+  const std::string scene_dir = (dir_ / "scene").string();
+  const auto load = [&](const std::string& uri) { return load_gltf(write("scene/attack.gltf", external_gltf_with_uri(uri))); };
+  EXPECT_EQ(load("inside.bin").num_triangles(), 3u);  // the control: the same buffer inside loads
+  expect_error([&] { load("../secret.bin"); }, {"attack.gltf", "glTF", "outside the scene folder"});
+  expect_error([&] { load("sub/../../secret.bin"); }, {"attack.gltf", "glTF"});
+  expect_error([&] { load("./../scene/../secret.bin"); }, {"attack.gltf", "glTF"});
+  expect_error([&] { load(outside); }, {"attack.gltf", "glTF"});               // absolute path
+  expect_error([&] { load("file://" + outside); }, {"attack.gltf", "glTF"});   // file:// absolute
+  expect_error([&] { load("file:../secret.bin"); }, {"attack.gltf", "glTF"});
+  fs::create_symlink(outside, dir_ / "scene" / "link.bin");                    // a link leading out
+  expect_error([&] { load("link.bin"); }, {"attack.gltf", "glTF", "outside the scene folder"});
+  // in memory, the folder given is the sandbox
+  expect_error([&] { load_gltf_from_memory(external_gltf_with_uri("../secret.bin"), "mem.gltf", scene_dir); },
+               {"mem.gltf", "outside the scene folder"});
+  EXPECT_EQ(load_gltf_from_memory(external_gltf_with_uri("inside.bin"), "mem.gltf", scene_dir).num_triangles(), 3u);
+}
+
+TEST_F(GltfLoader, HugeCountsAndLengthsAreErrorsNotAllocations) {
+  std::string text;
+  {
+    std::ifstream in(data_path("triangle.gltf"));
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  std::string count = text;
+  count.replace(count.find("\"count\": 4"), std::strlen("\"count\": 4"), "\"count\": 4000000000");
+  expect_error([&] { load_gltf(write("count.gltf", count)); }, {"count.gltf", "accessor 0", "reads past the end"});
+  std::string stride = text;
+  stride.replace(stride.find("\"byteLength\": 48"), std::strlen("\"byteLength\": 48"),
+                 "\"byteLength\": 48, \"byteStride\": 252");
+  expect_error([&] { load_gltf(write("stride.gltf", stride)); }, {"stride.gltf", "reads past the end"});
+  const std::string glb = make_glb();
+  std::string length = glb;  // the GLB header's total length beyond the data
+  const uint32_t big = 0xFFFFFFF0u;
+  std::memcpy(length.data() + 8, &big, 4);
+  expect_error([&] { load_gltf(write("length.glb", length)); }, {"length.glb", "glTF"});
+  std::string chunk = glb;  // the JSON chunk's length beyond the data
+  std::memcpy(chunk.data() + 12, &big, 4);
+  expect_error([&] { load_gltf(write("chunk.glb", chunk)); }, {"chunk.glb", "glTF"});
+}
+
 TEST_F(GltfLoader, BinaryGlbWithByteAndIntIndicesAndRotation) {
   const Scene s = load_gltf(write("tri.glb", make_glb()));
   ASSERT_EQ(s.num_triangles(), 2u);
@@ -478,6 +621,54 @@ TEST_F(JsonSceneLoader, UnknownKeysAndWrongTypesNameTheKeyPath) {
                {"materials.m.fresnel_mirror: expected true or false"});
   expect_error([&] { load(R"({"camera": {"eye": [0,0,1], "target": [0,0,0], "vfov": 190}})"); },
                {"camera.vfov: must be between"});
+}
+
+TEST_F(JsonSceneLoader, NumberBeyondDoubleIsAnErrorWithLineAndColumn) {
+  // found by fuzzing: nlohmann's parser throws out_of_range, not parse_error, for 1e390
+  expect_error([&] { load_scene_json(write("big.json", "{\"camera\": {\"eye\": [0, 0, 3],\n \"target\": [0, 0, 1e390]}}")); },
+               {"big.json:2:19: JSON error: number overflow parsing '1e390'"});
+  expect_error([&] { load_scene_json(write("big2.json", "{\"ambient\": -1e400}")); }, {"big2.json:", "number overflow"});
+}
+
+TEST_F(JsonSceneLoader, MeshesWithAndWithoutNormalsKeepCornerNormalsAligned) {
+  // found by fuzzing: appending a mesh without normals after one with them misaligned the normals
+  write("n.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\n");
+  write("p.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 4\n");
+  // n, p, n: triangles 0 and 3 have the normal (0, 0, 1) at every corner, the quad's two none
+  const Scene a = load_scene_json(write("a.json", R"({"meshes": [{"path": "n.obj"}, {"path": "p.obj"}, {"path": "n.obj"}]})"));
+  // p, n, p: only triangle 2 has normals
+  const Scene b = load_scene_json(write("b.json", R"({"meshes": [{"path": "p.obj"}, {"path": "n.obj"}, {"path": "p.obj"}]})"));
+  ASSERT_EQ(a.num_triangles(), 4u);
+  ASSERT_EQ(b.num_triangles(), 5u);
+  ASSERT_EQ(a.normals.size(), a.indices.size());
+  ASSERT_EQ(b.normals.size(), b.indices.size());
+  for (uint32_t t = 0; t < 4; ++t)
+    for (int k = 0; k < 3; ++k) expect_vec(a.normals[3 * t + k], t == 0 || t == 3 ? Vec3f(0.f, 0.f, 1.f) : Vec3f(0.f), 0.f);
+  for (uint32_t t = 0; t < 5; ++t)
+    for (int k = 0; k < 3; ++k) expect_vec(b.normals[3 * t + k], t == 2 ? Vec3f(0.f, 0.f, 1.f) : Vec3f(0.f), 0.f);
+}
+
+TEST_F(JsonSceneLoader, TransformsBeyondFloatRangeDropVerticesLikeTheLoaders) {
+  write("two.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n");
+  // x scaled by 3e38 then moved by 3e38: the vertex at x = 1 becomes +inf; both triangles use it
+  const Scene s = load_scene_json(write("inf.json", R"({"meshes": [{"path": "two.obj",
+      "transform": {"translate": [3e38, 0, 0], "scale": [3e38, 1, 1]}}]})"));
+  EXPECT_EQ(s.num_triangles(), 0u);
+  EXPECT_EQ(s.stats.nonfinite_vertices, 1u);
+  EXPECT_EQ(s.stats.dropped_triangles, 2u);
+  for (const Vec3f& p : s.positions) EXPECT_TRUE(is_finite(p));
+  // a zero scale flattens every triangle: counted once, after the transform
+  const Scene flat = load_scene_json(write("flat.json", R"({"meshes": [{"path": "two.obj", "transform": {"scale": [1, 1, 0]}}]})"));
+  EXPECT_EQ(flat.num_triangles(), 2u);
+  EXPECT_EQ(flat.stats.degenerate_triangles, 1u);  // f 1 2 4: vertex 4 lands on vertex 1
+}
+
+TEST_F(JsonSceneLoader, FromMemoryResolvesMeshesInTheGivenFolder) {
+  write("m/tri.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+  EXPECT_EQ(load_scene_json_from_memory(R"({"meshes": [{"path": "tri.obj"}]})", "mem.json", (dir_ / "m").string())
+                .num_triangles(),
+            1u);
+  expect_error([] { load_scene_json_from_memory("{\"demo\": 1}", "mem.json", "."); }, {"mem.json: demo: expected true or false"});
 }
 
 TEST_F(JsonSceneLoader, MeshErrors) {
