@@ -42,14 +42,17 @@ else
   mkdir -p "$WORK/seeds/assets"
 fi
 export CUTRACE_FUZZ_ASSETS="$WORK/seeds/assets"
+mkdir -p "$WORK/tmp"
+export TMPDIR="$WORK/tmp"  # the harnesses' scene folders: removed with $WORK, even after a crash
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=0}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1}
 OPTS=(-timeout=10 -rss_limit_mb=2048 -max_len=65536)
 
 # every regression input once (each must load or be rejected with cutrace::Error)
 for l in "${LOADERS[@]}"; do
-  inputs=(tests/fuzz/regressions/"$l"/*)
-  [ -e "${inputs[0]}" ] || continue
+  inputs=()
+  for f in tests/fuzz/regressions/"$l"/*; do [ -f "$f" ] && inputs+=("$f"); done
+  [ ${#inputs[@]} -gt 0 ] || continue
   "$BIN/fuzz_$l" "${OPTS[@]}" "${inputs[@]}" >"$WORK/replay-$l.log" 2>&1 ||
     { keep=1; tail -n 40 "$WORK/replay-$l.log" >&2; fail "fuzz_$l fails on a regression input (log: $WORK/replay-$l.log)"; }
 done
@@ -59,9 +62,10 @@ echo "run_fuzz: regression inputs replayed"
 pids=()
 for l in "${LOADERS[@]}"; do
   mkdir -p "$WORK/corpus-$l" "$WORK/seeds/$l"
+  dirs=("$WORK/corpus-$l" "$WORK/seeds/$l")  # new inputs go to the first
+  for d in tests/fuzz/seeds/"$l" tests/fuzz/regressions/"$l"; do [ -d "$d" ] && dirs+=("$d"); done
   "$BIN/fuzz_$l" "${OPTS[@]}" -max_total_time="$SECS" -print_final_stats=1 -dict="tests/fuzz/dict/$l.dict" \
-    -artifact_prefix="$WORK/$l-" "$WORK/corpus-$l" "$WORK/seeds/$l" tests/fuzz/seeds/"$l" \
-    tests/fuzz/regressions/"$l" >"$WORK/$l.log" 2>&1 &
+    -artifact_prefix="$WORK/$l-" "${dirs[@]}" >"$WORK/$l.log" 2>&1 &
   pids+=($!)
 done
 status=0
