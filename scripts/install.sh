@@ -12,7 +12,8 @@ cd "$(dirname "$0")/.."
 BUILD_DIR=${CUTRACE_BUILD_DIR:-build}
 
 PACKAGES=(cmake ninja-build g++ pkg-config zlib1g-dev nlohmann-json3-dev libcli11-dev libtinygltf-dev
-          libstb-dev libtinyexr-dev libgtest-dev python3 python3-dev python3-pip)
+          libstb-dev libtinyexr-dev libgtest-dev python3 python3-dev python3-pip
+          clang libclang-rt-14-dev)  # clang + its fuzzer/sanitizer runtime: the loader fuzzers (tests/fuzz)
 PEER_ARGS=""
 if [ "${CUTRACE_PEERS:-0}" = 1 ]; then  # optional peer dependency
   PACKAGES+=(libembree-dev)
