@@ -287,6 +287,17 @@ def analyses_section(recs):
                   "rays at a time (Aila & Laine 2009); *wavefront*: traversal and intersection kernels with ray queues",
                   "between them, each ray's stack in global memory (bvh only).", ""]
         lines += [table(rows, ["scene", "structure", "rays", "megakernel", "persistent", "wavefront"]), ""]
+        lines += ["Why, as far as these runs show: the wavefront pays, per leaf a ray reaches, two kernel",
+                  "launches' worth of queue traffic and a round trip of the ray's state (resume node, stack",
+                  "entries, running hit) through global memory, while one traversal step between leaves is only",
+                  "a few box tests — so it loses most where rays visit many leaves (shadow and ao rays on the",
+                  "Dragon). Its kernels need few registers (full occupancy) but occupancy is not what limits the",
+                  "megakernel here. Persistent threads win where the per-ray work is most uneven and the",
+                  "megakernel's occupancy is lowest (the two-level grid, ~100 registers: the largest gains), and",
+                  "lose a little where the hardware block scheduler already balances short, uniform rays",
+                  "(Conference shadow rays). A build of the persistent kernels with launch bounds forcing 48",
+                  "resident warps per SM was slower on every BVH ray kind (spills), see",
+                  "`bench/results/experiments/`.", ""]
 
     # where the time goes: traversal vs intersection
     sh = latest([r for r in cuda if r.get("intersect_share") is not None and r.get("kernel_variant") in (None, "megakernel")
