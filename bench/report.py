@@ -349,17 +349,22 @@ def plot_rates(recs, path):
     cuda = [r for r in recs if r["device"] == "cuda" and r.get("mrays_per_s") and r["accel"] != "brute"]
     if not cuda:
         return None
-    pick = latest(cuda, lambda r: (r["scene"], r["accel"], r.get("kernel_variant") or r["variant"], r["ray_kind"]))
+    def kv(r):  # records before the kernel axis called the megakernel "thread-per-ray"
+        k = r.get("kernel_variant") or r["variant"]
+        return "megakernel" if k == "thread-per-ray" else k
+    pick = latest(cuda, lambda r: (r["scene"], accel_name(r), kv(r), r["ray_kind"]))
     scenes = sorted({k[0] for k in pick})
     fig, axes = plt.subplots(1, len(scenes), figsize=(6.5 * len(scenes), 4.2), squeeze=False)
     for ax, scene in zip(axes[0], scenes):
         series = sorted({(k[1], k[2]) for k in pick if k[0] == scene}, key=lambda s: (accel_key(s[0]), s[1]))
         kinds = sorted({k[3] for k in pick if k[0] == scene}, key=kind_key)
         w = 0.8 / max(1, len(series))
+        colors = plt.get_cmap("tab20")
         for i, (accel, var) in enumerate(series):
             ys = [pick.get((scene, accel, var, k), {}).get("mrays_per_s", 0) for k in kinds]
-            label = accel if var == "thread-per-ray" else f"{accel} ({var})"
-            ax.bar([x + (i - (len(series) - 1) / 2) * w for x in range(len(kinds))], ys, w, label=label)
+            label = accel if var == "megakernel" else f"{accel} ({var})"
+            ax.bar([x + (i - (len(series) - 1) / 2) * w for x in range(len(kinds))], ys, w, label=label,
+                   color=colors(i % 20))
         ax.set_xticks(range(len(kinds)), kinds)
         ax.set_yscale("log")
         ax.set_ylabel("Mrays/s (log)")
@@ -381,7 +386,9 @@ def plot_shares(recs, path):
     """(b) Traversal vs intersection share per structure, conference and dragon. The measured
     share of trace time (`intersect_share`) when records carry it, else the work share: primitives
     tested vs nodes visited per ray (a count, not a time)."""
-    pool = [r for r in recs if r["scene"] in ("conference", "dragon") and r["accel"] not in ("brute",) and not is_peer(r)]
+    # statistics passes always run the megakernel: one bar per structure (SAH build), not per organisation
+    pool = [r for r in recs if r["scene"] in ("conference", "dragon") and r["accel"] not in ("brute",) and not is_peer(r)
+            and r.get("kernel_variant") in (None, "megakernel") and r.get("builder") in (None, "sah")]
     timed = [r for r in pool if r.get("intersect_share") is not None]
     measured = bool(timed)
     use = timed if measured else [r for r in pool if r.get("nodes_per_ray") is not None and r.get("prims_per_ray") is not None]
