@@ -217,6 +217,36 @@ TEST(Cli, BenchTinyRunWritesValidatedRecords) {
   fs::remove_all(d);
 }
 
+// The kernel-organisation and builder axes: every (structure, builder, organisation) gets its own
+// validated record; wavefront is skipped, with a message, for structures other than bvh.
+TEST(Cli, BenchKernelAndBuilderAxes) {
+  const fs::path d = temp_dir("bench_axes");
+  const fs::path out = d / "r.jsonl";
+  const CliRun r = run_cli("bench --scenes-dir " + cutrace::test::scenes_dir() +
+                           " --scene teapot --device cpu --accel bvh,kdtree --kernel megakernel,wavefront --builder sah,ploc"
+                           " --ray-kind primary,shadow --width 48 --height 48 --runs 1 --validate 200 -o " + out.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("no wavefront kernels for kdtree"), std::string::npos) << r.output;
+  std::ifstream f(out);
+  std::string line;
+  size_t n = 0, wavefront = 0, ploc = 0;
+  while (std::getline(f, line)) {
+    ++n;
+    EXPECT_NE(line.find("\"validation\":\"ok\""), std::string::npos) << line;
+    wavefront += line.find("\"kernel_variant\":\"wavefront\"") != std::string::npos;
+    ploc += line.find("\"builder\":\"ploc\"") != std::string::npos;
+  }
+  EXPECT_EQ(n, 10u);        // (bvh: 2 builders × 2 organisations + kdtree: 1) × 2 ray kinds
+  EXPECT_EQ(wavefront, 4u);  // bvh only, both builders
+  EXPECT_EQ(ploc, 4u);
+  const CliRun bad = run_cli("bench --scenes-dir " + cutrace::test::scenes_dir() + " --scene teapot --device cpu --kernel fastest -o " +
+                             (d / "x.jsonl").string());
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("megakernel, persistent or wavefront"), std::string::npos) << bad.output;
+  EXPECT_FALSE(fs::exists(d / "x.jsonl"));
+  fs::remove_all(d);
+}
+
 TEST(Cli, HostOutOfMemoryIsAClearErrorWithNothingWritten) {
   // 150 MB of address space cannot hold the Dragon's 871k triangles and their BVH build
   const std::string dragon = cutrace::test::scene_path("dragon.ply");
