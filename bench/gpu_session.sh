@@ -32,7 +32,8 @@ echo "== brute-force benchmark (primary rays, the three thread mappings)"
 "$BIN/cutrace" bench --scenes-dir "$SCENES" --scene conference --accel brute --ray-kind primary --device cpu \
    --width 240 --height 135 --runs 1 --warmup 0 --validate 300 --out "$OUT/bench-brute-cpu.jsonl" --commit "$COMMIT" 2>&1 | tail -2
 echo "== structures benchmark"
-"$BIN/cutrace" bench --scenes-dir "$SCENES" --scene "${BENCH_SCENES:-conference,dragon}" --accel "${BENCH_ACCELS:-grid,hgrid,bvh,bvh-stackless,kdtree}" \
-   --ray-kind "${BENCH_KINDS:-primary,shadow,ao,diffuse}" --device cuda --runs 10 --out "$OUT/bench-accel-cuda.jsonl" --commit "$COMMIT" 2>&1 | tail -20
+"$BIN/cutrace" bench --scenes-dir "$SCENES" --scene "${BENCH_SCENES:-conference,dragon}" --accel "${BENCH_ACCELS:-grid,hgrid,bvh,bvh-stackless,kdtree,cwbvh}" \
+   --kernel "${BENCH_KERNELS:-megakernel,persistent,wavefront}" --ray-kind "${BENCH_KINDS:-primary,shadow,ao,diffuse}" --device cuda --runs 10 \
+   --out "$OUT/bench-accel-cuda.jsonl" --commit "$COMMIT" 2>&1 | tail -20
 "$BIN/cutrace" bench --scenes-dir "$SCENES" --scene "${BENCH_SCENES:-conference,dragon}" --accel "${BENCH_ACCELS:-grid,hgrid,bvh,bvh-stackless,kdtree}" \
    --ray-kind primary --device cpu --runs 3 --out "$OUT/bench-accel-cpu.jsonl" --commit "$COMMIT" 2>&1 | tail -8
