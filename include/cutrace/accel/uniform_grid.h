@@ -90,19 +90,13 @@ struct GridDda {
 
   /// Starts at parameter `t_enter` (the ray clipped to the grid box). The entry cell is clamped to
   /// the grid, so rounding at the box faces, and entry points far from the origin, stay inside.
-  /// The entry point and the first boundary crossings are computed in double: in float the entry
-  /// point of a ray from far away (origin at distance D) is off by ~ε·D across the ray, which
-  /// for a grid whose cells are only a few ulps of D wide (a 1e-8-sized mesh seen from 1e-3)
-  /// puts the walk in the wrong cells. In double the error along the ray (from t_enter) remains,
-  /// which is harmless, and across it only grid-sized roundoff, which the builders' padding covers.
   CT_HDI void init(const GridFrame& g, const Ray& ray, const BoxRay& br, float t_enter) {
     t_base = t_enter;
     for (int a = 0; a < 3; ++a) {
       res[a] = int(g.res[a]);
-      // entry point, grid coordinates (the product of two floats is exact in double)
-      const double q = (double(ray.org[a]) - double(g.lo[a])) + double(ray.dir[a]) * double(t_enter);
-      // fmax maps a NaN (0·inf) to cell 0; clamping before the conversion keeps huge values convertible
-      const double c = fmin(fmax(floor(q * double(g.inv_cell[a])), 0.0), double(res[a] - 1));
+      const float q = (ray.org[a] - g.lo[a]) + ray.dir[a] * t_enter;  // entry point, grid coordinates
+      // fmaxf maps a NaN (0·inf) to cell 0; clamping in float keeps huge values convertible
+      const float c = fminf(fmaxf(floorf(q * g.inv_cell[a]), 0.f), float(res[a] - 1));
       cell[a] = int(c);
       const float inv = br.inv[a];
       if (isinf(inv)) {  // zero (or denormal) direction component: never steps on this axis
@@ -111,8 +105,8 @@ struct GridDda {
         t_delta[a] = INFINITY;
       } else {
         step[a] = inv > 0.f ? 1 : -1;
-        const double boundary = (inv > 0.f ? c + 1.0 : c) * double(g.cell[a]);
-        t_max[a] = float(fmax((boundary - q) / double(ray.dir[a]), 0.0));
+        const float boundary = (inv > 0.f ? c + 1.f : c) * g.cell[a];
+        t_max[a] = fmaxf((boundary - q) * inv, 0.f);
         t_delta[a] = g.cell[a] * fabsf(inv);
       }
     }
