@@ -1,5 +1,6 @@
 // cutrace bench — rays per second on the standard views, validated against the CPU brute force.
 #include "bench.h"
+#include "cli_util.h"
 #include "views.h"
 
 #include <algorithm>
@@ -42,31 +43,7 @@ RayKind parse_kind(const std::string& s) {
   throw Error("unknown ray kind '" + s + "' (choose primary, shadow, ao, diffuse)");
 }
 
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> out;
-  size_t b = 0;
-  while (b <= s.size()) {
-    const size_t e = s.find(',', b);
-    const std::string item = s.substr(b, e == std::string::npos ? std::string::npos : e - b);
-    if (!item.empty()) out.push_back(item);
-    if (e == std::string::npos) break;
-    b = e + 1;
-  }
-  return out;
-}
 
-std::string utc_now() {
-  char buf[32];
-  const std::time_t t = std::time(nullptr);
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
-  return buf;
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 /// Rays of `kind` for the view; secondary kinds keep only rays whose primary ray hit.
 std::vector<Ray> make_rays(RayKind kind, const View& view, const Scene& scene, const std::vector<Ray>& primary,
@@ -126,7 +103,7 @@ size_t validate(const Scene& scene, const TraceOptions& opt, const std::vector<R
 int run_bench(const BenchOptions& o) {
   const std::string views_file = o.views_file.empty() ? o.scenes_dir + "/views.json" : o.views_file;
   std::vector<View> views = read_views(views_file);
-  const auto wanted = split(o.scenes);
+  const auto wanted = split_list(o.scenes);
   if (!wanted.empty()) {
     std::vector<View> keep;
     for (const auto& w : wanted) {
@@ -137,17 +114,17 @@ int run_bench(const BenchOptions& o) {
     views = keep;
   }
   std::vector<RayKind> kinds;
-  for (const auto& k : split(o.ray_kinds)) kinds.push_back(parse_kind(k));
+  for (const auto& k : split_list(o.ray_kinds)) kinds.push_back(parse_kind(k));
   std::vector<BruteMapping> mappings;
-  for (const auto& v : split(o.variants)) mappings.push_back(parse_mapping(v));
+  for (const auto& v : split_list(o.variants)) mappings.push_back(parse_mapping(v));
   std::vector<AccelKind> accels;
-  for (const auto& a : split(o.accels)) accels.push_back(parse_accel(a));
+  for (const auto& a : split_list(o.accels)) accels.push_back(parse_accel(a));
   std::vector<BvhBuilder> builders;
-  for (const auto& b : split(o.builders)) builders.push_back(parse_bvh_builder(b));
+  for (const auto& b : split_list(o.builders)) builders.push_back(parse_bvh_builder(b));
   if (builders.empty()) builders.push_back(BvhBuilder::Sah);
   const DeviceKind device = parse_device(o.device);
   std::vector<TraceKernel> kernels;
-  for (const auto& k : split(o.kernels)) kernels.push_back(parse_trace_kernel(k));
+  for (const auto& k : split_list(o.kernels)) kernels.push_back(parse_trace_kernel(k));
   // (structure, brute-force mapping, BVH builder, kernel organisation): the mapping is a GPU notion
   // of brute force only; the builder one of the structures over a binary BVH; the organisation one
   // of the structures

@@ -14,6 +14,7 @@
 #include <sstream>
 
 #include "bench.h"
+#include "cli_util.h"
 #include "views.h"
 #include "cutrace/build/builder.h"
 #include "cutrace/core/error.h"
@@ -74,16 +75,6 @@ struct ProgressBar {
     std::fflush(stderr);
   }
 };
-
-/// "a,b" → {"a", "b"}.
-std::vector<std::string> split_list(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ','))
-    if (!item.empty()) out.push_back(item);
-  return out;
-}
 
 bool has_binary_bvh(AccelKind k) { return k == AccelKind::Bvh || k == AccelKind::BvhStackless || k == AccelKind::Cwbvh; }
 

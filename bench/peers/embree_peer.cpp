@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 #include <unistd.h>
 
+#include "cli_util.h"  // apps/cli: split_list, utc_now, median
 #include "cutrace/core/error.h"
 #include "cutrace/scene/loaders.h"
 #include "cutrace/trace/ray_io.h"
@@ -37,29 +38,6 @@ using Clock = std::chrono::steady_clock;
 namespace fs = std::filesystem;
 
 double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
-
-std::string utc_now() {
-  char buf[32];
-  const std::time_t t = std::time(nullptr);
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
-  return buf;
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> out;
-  std::string item;
-  for (char c : s + ",") {
-    if (c != ',') item += c;
-    else if (!item.empty()) out.push_back(std::move(item)), item.clear();
-  }
-  return out;
-}
 
 // ---- Embree device and scene ------------------------------------------------------------------
 
@@ -379,14 +357,14 @@ int run(Options o) {
   if (!robust && o.robust != "off") throw Error("--robust: choose on or off");
   const bool coherent = o.coherent == "auto" ? o.kind == "primary" : o.coherent == "on";
   std::vector<std::pair<std::string, RTCBuildQuality>> qualities;
-  for (const auto& q : split(o.qualities)) {
+  for (const auto& q : split_list(o.qualities)) {
     if (q == "high") qualities.push_back({q, RTC_BUILD_QUALITY_HIGH});
     else if (q == "medium") qualities.push_back({q, RTC_BUILD_QUALITY_MEDIUM});
     else if (q == "low") qualities.push_back({q, RTC_BUILD_QUALITY_LOW});
     else throw Error("--quality: unknown '" + q + "' (choose high, medium, low)");
   }
   std::vector<ApiInfo> apis;
-  for (const auto& a : split(o.apis)) apis.push_back(parse_api(a));
+  for (const auto& a : split_list(o.apis)) apis.push_back(parse_api(a));
   if (qualities.empty() || apis.empty()) throw Error("--quality and --api need at least one value each");
 
   const std::vector<Ray> rays = read_rays(o.rays);

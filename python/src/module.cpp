@@ -255,16 +255,9 @@ class RaycastingScene {
     TraceOptions o;
     o.accel = parse_or_value_error([&] { return parse_accel(accel); });
     o.kernel = parse_or_value_error([&] { return parse_trace_kernel(kernel); });
-    if (o.kernel == TraceKernel::Wavefront && o.accel != AccelKind::Bvh)
-      throw nb::value_error("kernel='wavefront' exists for accel='bvh' only");
-    if (o.kernel != TraceKernel::Megakernel && o.accel == AccelKind::Brute)
-      throw nb::value_error("accel='brute' takes kernel='megakernel' only");
     o.build.bvh_builder = parse_or_value_error([&] { return parse_bvh_builder(builder); });
     o.triangle = parse_or_value_error([&] { return parse_triangle_algo(triangle); });
-    if (o.accel != AccelKind::Brute && o.triangle != TriangleAlgo::Watertight)
-      throw nb::value_error(("the " + triangle + " triangle test is available with accel='brute' only; '" + accel +
-                             "' uses the watertight test")
-                                .c_str());
+    parse_or_value_error([&] { check_trace_options(o); return 0; });
     o.threads = nthreads;
     o.build.threads = nthreads;
     o.device = parse_device_arg(device);

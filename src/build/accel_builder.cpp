@@ -30,17 +30,7 @@ void build_bvh_accel(BuiltAccel& out, const BuildOptions& opt) {
 }  // namespace
 
 void set_bvh_accel(BuiltAccel& out, const BvhBuildResult& r, const BuildOptions& opt) {
-  BvhView v;
-  v.nodes = out.blob.append(r.nodes);
-  v.num_nodes = uint32_t(r.nodes.size());
-  out.set_view(v);
-  out.stats.nodes = r.nodes.size();
-  out.stats.leaves = r.leaves;
-  out.stats.depth = r.depth;
-  out.stats.bytes = r.nodes.size() * sizeof(BvhNode);
-  out.stats.prim_refs = out.prims.size();
-  out.stats.sah_cost = r.sah_cost;
-  out.stats.details = bvh_build_details(r, opt);
+  set_tree_accel<BvhView>(out, r.nodes, r.leaves, r.depth, r.sah_cost, bvh_build_details(r, opt));
 }
 
 Aabb prim_bounds(const PackedPrim& p) { return prim_aabb(p); }

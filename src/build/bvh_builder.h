@@ -1,5 +1,6 @@
 #pragma once
 // Binned SAH builder for the binary BVH (bvh.h).
+#include <string>
 #include <vector>
 
 #include "cutrace/accel/bvh.h"
@@ -29,6 +30,24 @@ BvhBuildResult build_bvh(const std::vector<Aabb>& boxes, const BuildOptions& opt
 
 /// The host build by opt.bvh_builder: build_bvh, or build_lbvh / build_ploc (lbvh_builder.h).
 BvhBuildResult build_binary_bvh(const std::vector<Aabb>& boxes, const BuildOptions& opt);
+
+/// Fills out's blob, view and stats from the node array of a tree structure (View has `nodes` and
+/// `num_nodes`) whose primitive order out.prims already follows.
+template <class View, class Node>
+void set_tree_accel(BuiltAccel& out, const std::vector<Node>& nodes, uint64_t leaves, uint32_t depth, double sah_cost,
+                    std::string details) {
+  View v;
+  v.nodes = out.blob.append(nodes);
+  v.num_nodes = uint32_t(nodes.size());
+  out.set_view(v);
+  out.stats.nodes = nodes.size();
+  out.stats.leaves = leaves;
+  out.stats.depth = depth;
+  out.stats.bytes = nodes.size() * sizeof(Node);
+  out.stats.prim_refs = out.prims.size();
+  out.stats.sah_cost = sah_cost;
+  out.stats.details = std::move(details);
+}
 
 /// Fills out's blob, view and stats from a binary BVH whose order out.prims already follows.
 void set_bvh_accel(BuiltAccel& out, const BvhBuildResult& r, const BuildOptions& opt);

@@ -267,18 +267,9 @@ void build_cwbvh_accel(BuiltAccel& out, const BuildOptions& opt) {
 }
 
 void set_cwbvh_accel(BuiltAccel& out, const CwbvhBuildResult& r, const BuildOptions& opt) {
-  CwbvhView v;
-  v.nodes = out.blob.append(r.nodes);
-  v.num_nodes = uint32_t(r.nodes.size());
-  out.set_view(v);
-  out.stats.nodes = r.nodes.size();
-  out.stats.leaves = r.leaves;
-  out.stats.depth = r.depth;
-  out.stats.bytes = r.nodes.size() * sizeof(CwbvhNode);
-  out.stats.prim_refs = out.prims.size();
-  out.stats.sah_cost = r.sah_cost;
-  out.stats.details = std::string("8-wide compressed, 80-byte nodes, from binary ") + to_string(opt.bvh_builder) +
-                      " (greedy collapse, leaves of 1..3)";
+  set_tree_accel<CwbvhView>(out, r.nodes, r.leaves, r.depth, r.sah_cost,
+                            std::string("8-wide compressed, 80-byte nodes, from binary ") + to_string(opt.bvh_builder) +
+                                " (greedy collapse, leaves of 1..3)");
 }
 
 }  // namespace cutrace

@@ -74,7 +74,7 @@ TraceKernel parse_trace_kernel(const std::string& s) {
   throw Error("unknown trace kernel '" + s + "' (choose megakernel, persistent or wavefront)");
 }
 
-Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
+void check_trace_options(const TraceOptions& opt) {
   if (opt.kernel == TraceKernel::Wavefront && opt.accel != AccelKind::Bvh)
     throw Error(std::string("the wavefront kernels exist for --accel bvh only, not '") + to_string(opt.accel) + "'");
   if (opt.kernel != TraceKernel::Megakernel && opt.accel == AccelKind::Brute)
@@ -82,6 +82,10 @@ Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
   if (opt.accel != AccelKind::Brute && opt.triangle != TriangleAlgo::Watertight)
     throw Error(std::string("the ") + to_string(opt.triangle) + " triangle test is available with --accel brute only; '" +
                 to_string(opt.accel) + "' uses the watertight test");
+}
+
+Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
+  check_trace_options(opt);
   if (opt.device == DeviceKind::Cuda) {
     std::string why;
     if (!cuda_available(&why)) throw Error("CUDA device requested but none is usable: " + why);

@@ -19,10 +19,12 @@ using namespace cutrace;
 
 namespace {
 
-/// A structure and the builder of its binary BVH (ignored by the structures without one).
+/// A structure, the builder of its binary BVH (ignored by the structures without one) and the
+/// kernel organisation (the CPU runs the wavefront's two stages in turn).
 struct Structure {
   AccelKind kind;
   BvhBuilder builder = BvhBuilder::Sah;
+  TraceKernel kernel = TraceKernel::Megakernel;
 };
 const Structure kStructures[] = {{AccelKind::Grid},
                                  {AccelKind::HGrid},
@@ -33,15 +35,21 @@ const Structure kStructures[] = {{AccelKind::Grid},
                                  {AccelKind::Bvh, BvhBuilder::Lbvh},
                                  {AccelKind::Bvh, BvhBuilder::Ploc},
                                  {AccelKind::BvhStackless, BvhBuilder::Ploc},
-                                 {AccelKind::Cwbvh, BvhBuilder::Ploc}};
+                                 {AccelKind::Cwbvh, BvhBuilder::Ploc},
+                                 {AccelKind::Bvh, BvhBuilder::Sah, TraceKernel::Persistent},
+                                 {AccelKind::Bvh, BvhBuilder::Sah, TraceKernel::Wavefront}};
 
 std::string name_of(const Structure& s) {
-  return s.builder == BvhBuilder::Sah ? to_string(s.kind) : std::string(to_string(s.kind)) + "/" + to_string(s.builder);
+  std::string n = to_string(s.kind);
+  if (s.builder != BvhBuilder::Sah) n += std::string("/") + to_string(s.builder);
+  if (s.kernel != TraceKernel::Megakernel) n += std::string(" ") + to_string(s.kernel);
+  return n;
 }
 TraceOptions options_of(const Structure& s) {
   TraceOptions opt;
   opt.accel = s.kind;
   opt.build.bvh_builder = s.builder;
+  opt.kernel = s.kernel;
   return opt;
 }
 
@@ -130,24 +138,6 @@ TEST_P(AccelOracle, EveryStructureMatchesBruteForce) {
     }
     EXPECT_EQ(bad, 0u) << kind << " on " << c.scene;
     EXPECT_EQ(bad_occ, 0u) << kind << " any-hit on " << c.scene;
-  }
-  // the kernel organisations run the same traversal: the wavefront stages (bvh) give the same hits
-  for (TraceKernel kernel : {TraceKernel::Persistent, TraceKernel::Wavefront}) {
-    TraceOptions opt;
-    opt.accel = AccelKind::Bvh;
-    opt.kernel = kernel;
-    Tracer tracer(s, opt);
-    std::vector<Hit> hits(rays.size());
-    std::vector<uint8_t> occ(rays.size());
-    tracer.closest_hit(rays.data(), rays.size(), hits.data());
-    tracer.any_hit(rays.data(), rays.size(), occ.data());
-    size_t bad = 0, bad_occ = 0;
-    for (size_t i = 0; i < rays.size(); ++i) {
-      bad += !test::same_closest_hit(hits[i], ref[i]);
-      bad_occ += occ[i] != ref_occ[i];
-    }
-    EXPECT_EQ(bad, 0u) << to_string(kernel) << " on " << c.scene;
-    EXPECT_EQ(bad_occ, 0u) << to_string(kernel) << " any-hit on " << c.scene;
   }
 }
 
@@ -306,6 +296,7 @@ TEST(AccelOracle, ConferenceRenderIsIdenticalWithEveryStructure) {
   opt.lights = {{Vec3f(300, 600, -200), Vec3f(2e5f)}};
   const Image ref = render(s, opt);
   for (const Structure& st : kStructures) {
+    if (st.kernel != TraceKernel::Megakernel) continue;  // the renderer traces per ray, one organisation
     opt.trace.accel = st.kind;
     opt.trace.build.bvh_builder = st.builder;
     const Image img = render(s, opt);

@@ -66,6 +66,11 @@ BruteMapping parse_mapping(const std::string& s);
 /// "megakernel", "persistent", "wavefront".
 TraceKernel parse_trace_kernel(const std::string& s);
 
+/// Throws cutrace::Error when the options do not go together: a triangle test other than the
+/// watertight one with a structure, --kernel other than megakernel with brute force, or the
+/// wavefront kernels with a structure other than bvh. (The Tracer checks this first.)
+void check_trace_options(const TraceOptions& opt);
+
 /// Whether a CUDA device can be used; when not, `reason` says why (no driver, no device, build
 /// without CUDA, …).
 bool cuda_available(std::string* reason = nullptr);
