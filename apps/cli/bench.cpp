@@ -9,6 +9,7 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <set>
 
@@ -184,6 +185,8 @@ int run_bench(const BenchOptions& o) {
       for (uint32_t i = 0; i < o.width; ++i) primary[size_t(j) * o.width + i] = primary_ray(frame, i, j);
     const auto tris = scene.packed_triangles();
     std::vector<Hit> primary_hits;  // from the first variant's primary pass (validated)
+    // each kind's rays and digest, made once per view: every variant traces the same ones
+    std::map<RayKind, std::pair<std::vector<Ray>, std::string>> kind_rays;
 
     for (const auto& [accel, mapping, builder, kernel] : variants) {
       TraceOptions opt;
@@ -204,8 +207,14 @@ int run_bench(const BenchOptions& o) {
           primary_hits.resize(primary.size());
           tracer.closest_hit(primary.data(), primary.size(), primary_hits.data());
         }
-        const std::vector<Ray> rays = make_rays(kind, view, scene, primary, primary_hits, tris);
-        const std::string digest = rays_digest(rays.data(), rays.size());
+        auto made = kind_rays.find(kind);
+        if (made == kind_rays.end()) {
+          std::vector<Ray> r = make_rays(kind, view, scene, primary, primary_hits, tris);
+          std::string d = rays_digest(r.data(), r.size());
+          made = kind_rays.emplace(kind, std::make_pair(std::move(r), std::move(d))).first;
+        }
+        const std::vector<Ray>& rays = made->second.first;
+        const std::string& digest = made->second.second;
         const bool any = ray_kind_is_any_hit(kind);
         std::vector<Hit> hits(any ? 0 : rays.size());
         std::vector<uint8_t> occ(any ? rays.size() : 0);
