@@ -47,6 +47,13 @@ std::vector<Aabb> prim_boxes(const std::vector<PackedPrim>& prims) {
   return boxes;
 }
 
+RebaseFrame make_rebase_frame(const std::vector<PackedPrim>& prims) {
+  RebaseFrame f;
+  for (const PackedPrim& p : prims) f.box.extend(prim_build_box(p));
+  if (!f.box.empty()) f.reach = length(f.box.extent());
+  return f;
+}
+
 const char* to_string(AccelKind k) {
   switch (k) {
     case AccelKind::Grid: return "grid";
@@ -82,6 +89,7 @@ BuiltAccel build_accel(AccelKind kind, std::vector<PackedPrim> prims, const Buil
     case AccelKind::Cwbvh: build_cwbvh_accel(out, opt); break;
     default: throw Error(std::string("acceleration structure '") + to_string(kind) + "' is not available in this build");
   }
+  out.rebase = make_rebase_frame(out.prims);
   out.stats.build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }

@@ -13,8 +13,8 @@
 //     distance from the ray origin, padded as 4u·(scene diagonal);
 //   - plus a fixed 10^-5 cell.
 // The grid-aligned rays of tests/unit/test_grid.cpp agree with brute force even without the
-// fixed part. Rays from origins farther than the scene diagonal keep the guarantee only up to the
-// factor by which they are farther.
+// fixed part. A ray from farther away is re-based before traversal (accel/rebase.h) to half a
+// diagonal before the scene box, so every origin a grid sees is within that reach.
 #include <algorithm>
 #include <array>
 #include <cmath>

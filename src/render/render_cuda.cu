@@ -13,8 +13,9 @@ template <class Accel, TriangleAlgo A>
 struct DeviceTrace {
   typename Accel::View view;
   const PackedPrim* prims;
-  __device__ Hit closest(const Ray& r) const { return trace_ray<Accel, A, false, false>(view, prims, r, nullptr); }
-  __device__ bool occluded(const Ray& r) const { return trace_ray<Accel, A, true, false>(view, prims, r, nullptr).valid(); }
+  RebaseFrame rebase;
+  __device__ Hit closest(const Ray& r) const { return trace_ray<Accel, A, false, false>(view, prims, rebase, r, nullptr); }
+  __device__ bool occluded(const Ray& r) const { return trace_ray<Accel, A, true, false>(view, prims, rebase, r, nullptr).valid(); }
 };
 
 constexpr int kTileX = 16, kTileY = 8;
@@ -76,7 +77,7 @@ Image render_cuda(const ShadingData& data, const CameraFrame& frame, const Rende
     dispatch_render_tracer(data.accel, opt.trace.triangle, [&](auto accel_tag, auto algo_tag) {
       using Accel = typename decltype(accel_tag)::type;
       const DeviceTrace<Accel, decltype(algo_tag)::value> tracer{
-          data.accel.view_as<typename Accel::View>(reinterpret_cast<const uint8_t*>(blob.get())), packed.get()};
+          data.accel.view_as<typename Accel::View>(reinterpret_cast<const uint8_t*>(blob.get())), packed.get(), data.accel.rebase};
       whitted_kernel<<<grid, block>>>(shade, tracer, frame, y0, y1, opt.max_depth, pixels.get(), counts.get());
     });
     cuda::check_launch("whitted render kernel");

@@ -22,8 +22,9 @@ template <class Accel, TriangleAlgo A>
 struct HostTrace {
   typename Accel::View view;
   const PackedPrim* prims;
-  Hit closest(const Ray& r) const { return trace_ray<Accel, A, false, false>(view, prims, r, nullptr); }
-  bool occluded(const Ray& r) const { return trace_ray<Accel, A, true, false>(view, prims, r, nullptr).valid(); }
+  RebaseFrame rebase;
+  Hit closest(const Ray& r) const { return trace_ray<Accel, A, false, false>(view, prims, rebase, r, nullptr); }
+  bool occluded(const Ray& r) const { return trace_ray<Accel, A, true, false>(view, prims, rebase, r, nullptr).valid(); }
 };
 
 Image render_cpu(const ShadingData& data, const CameraFrame& frame,
@@ -37,7 +38,7 @@ Image render_cpu(const ShadingData& data, const CameraFrame& frame,
   dispatch_render_tracer(data.accel, opt.trace.triangle, [&](auto accel_tag, auto algo_tag) {
     using Accel = typename decltype(accel_tag)::type;
     const HostTrace<Accel, decltype(algo_tag)::value> tracer{
-        data.accel.view_as<typename Accel::View>(data.accel.blob.data()), data.accel.prims.data()};
+        data.accel.view_as<typename Accel::View>(data.accel.blob.data()), data.accel.prims.data(), data.accel.rebase};
     parallel_for(frame.height, 1, opt.trace.threads, [&](size_t y0, size_t y1) {
       for (size_t y = y0; y < y1; ++y) {
         uint32_t count = 0;

@@ -310,10 +310,10 @@ TEST(CwbvhTraversal, VisitsFewerNodesThanTheBinaryBvh) {
       TraversalStats st;
       if (kind == AccelKind::Cwbvh)
         trace_ray<Cwbvh, TriangleAlgo::Watertight, false, true>(built.view_as<CwbvhView>(built.blob.data()),
-                                                                built.prims.data(), r, &st);
+                                                                built.prims.data(), built.rebase, r, &st);
       else
         trace_ray<Bvh, TriangleAlgo::Watertight, false, true>(built.view_as<BvhView>(built.blob.data()),
-                                                              built.prims.data(), r, &st);
+                                                              built.prims.data(), built.rebase, r, &st);
       total += st.nodes;
     }
     return total;

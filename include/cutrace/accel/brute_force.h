@@ -14,6 +14,7 @@ namespace cutrace {
 struct PrimitiveView {
   const PackedPrim* prims = nullptr;
   uint32_t num_prims = 0;
+  RebaseFrame rebase;  ///< far origins are re-based against this box (rebase.h)
 };
 
 /// Brute force as a structure: one leaf holding every primitive.
@@ -33,7 +34,7 @@ struct BruteForceAccel {
 /// Invalid rays (NaN/Inf, zero direction, empty interval) are misses.
 template <TriangleAlgo A, bool AnyHit>
 CT_HDI Hit brute_force_trace(const PrimitiveView& p, const Ray& ray) {
-  return trace_ray<BruteForceAccel, A, AnyHit, false>(BruteForceAccel::View{p.num_prims}, p.prims, ray, nullptr);
+  return trace_ray<BruteForceAccel, A, AnyHit, false>(BruteForceAccel::View{p.num_prims}, p.prims, p.rebase, ray, nullptr);
 }
 
 }  // namespace cutrace

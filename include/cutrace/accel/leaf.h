@@ -18,6 +18,7 @@
 
 #include <cstdint>
 
+#include "cutrace/accel/rebase.h"
 #include "cutrace/geometry/primitive.h"
 
 namespace cutrace {
@@ -86,20 +87,24 @@ struct PrimLeaf {
   }
 };
 
-/// Runs structure `Accel`'s traversal for one ray: validity check, running-tmax set-up, and the
-/// miss convention (t = inf, prim = kInvalidId). `stats` (may be null) receives the counters.
+/// Runs structure `Accel`'s traversal for one ray: validity check, re-basing of a far origin
+/// (rebase.h), running-tmax set-up, and the miss convention (t = inf, prim = kInvalidId). `stats`
+/// (may be null) receives the counters.
 template <class Accel, TriangleAlgo A, bool AnyHit, bool Stats>
-CT_HDI Hit trace_ray(const typename Accel::View& view, const PackedPrim* prims, const Ray& ray, TraversalStats* stats) {
+CT_HDI Hit trace_ray(const typename Accel::View& view, const PackedPrim* prims, const RebaseFrame& frame, const Ray& given,
+                     TraversalStats* stats) {
   Hit hit = miss_hit();
-  if (!ray_is_valid(ray)) {
+  if (!ray_is_valid(given)) {
     if (Stats && stats) *stats = TraversalStats{};
     return hit;
   }
   const uint64_t c0 = Stats ? device_clock() : 0;
+  Ray ray = given;
+  const float shift = rebase_ray(frame, ray);
   hit.t = ray.tmax;
   PrimLeaf<A, AnyHit, Stats> leaf(prims, ray);
   Accel::template traverse<AnyHit>(view, ray, leaf, hit);
-  if (!hit.valid()) hit.t = INFINITY;
+  hit.t = hit.valid() ? unrebase_t(hit.t, shift) : INFINITY;
   if (Stats) leaf.stats.total_cycles = uint32_t(device_clock() - c0);
   if (Stats && stats) *stats = leaf.stats;
   return hit;

@@ -12,7 +12,7 @@
 /// array, which the grid builder leaves in id order. The builder assigns a primitive to every cell
 /// that its box, and for a triangle the triangle itself, overlaps once grown by a bound on the
 /// traversal's rounding error (see src/build/grid_builder.h), so float cell decisions never lose a
-/// hit (for ray origins within a scene diagonal of the grid).
+/// hit (ray origins are within reach of the scene: farther ones are re-based, accel/rebase.h).
 ///
 /// Resolution: cells ≈ grid_density × N (capped by grid_max_cells ≤ 1024³), then lowered (every
 /// axis scaled by the cube root of budget / estimate, ≥ 1 cell per axis) until an O(N) estimate of

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "cutrace/accel/accel.h"
+#include "cutrace/accel/rebase.h"
 #include "cutrace/core/aabb.h"
 #include "cutrace/geometry/primitive.h"
 
@@ -79,6 +80,7 @@ struct BuiltAccel {
   AccelKind kind = AccelKind::Brute;
   std::vector<PackedPrim> prims;
   Blob blob;
+  RebaseFrame rebase;  ///< the primitives' box, against which every query re-bases far ray origins
   alignas(16) uint8_t view_bytes[256] = {};
   AccelBuildStats stats;
 
@@ -103,6 +105,9 @@ AccelKind parse_accel(const std::string& s);
 
 /// Builds structure `kind` over `prims` (in id order). Throws cutrace::Error on bad options.
 BuiltAccel build_accel(AccelKind kind, std::vector<PackedPrim> prims, const BuildOptions& opt = {});
+
+/// The re-basing box of `prims` (rebase.h): the union of their finite boxes.
+RebaseFrame make_rebase_frame(const std::vector<PackedPrim>& prims);
 
 /// Box of one primitive (triangle or sphere); lbvh.h's prim_aabb on the host.
 Aabb prim_bounds(const PackedPrim& p);

@@ -448,6 +448,7 @@ DeviceBuiltAccel build_accel_on_device(AccelKind kind, std::vector<PackedPrim> p
                   "host collapse %.3f ms", bvh.kernel_ms, upload_ms, bvh.download_ms, collapse_ms);
   }
   out.host.stats.details += timing;
+  out.host.rebase = make_rebase_frame(out.host.prims);
   return out;
 }
 

@@ -34,7 +34,7 @@ class CpuBackend final : public Backend {
         constexpr bool AnyHit = decltype(any_tag)::value, Stats = decltype(stats_tag)::value;
         parallel_for(n, kRayGrain, opt_.threads, [&](size_t b, size_t e) {
           for (size_t i = b; i < e; ++i) {
-            const Hit h = trace_ray<Accel, A, AnyHit, Stats>(view, prims, rays[i], Stats ? stats + i : nullptr);
+            const Hit h = trace_ray<Accel, A, AnyHit, Stats>(view, prims, built_.rebase, rays[i], Stats ? stats + i : nullptr);
             if (AnyHit) occ[i] = h.valid();
             else hits[i] = h;
           }
@@ -70,12 +70,15 @@ class CpuBackend final : public Backend {
     std::vector<float> stack_ts(size_t(entries) * n);
     const WavefrontStack stack{stack_nodes.data(), stack_ts.data(), uint32_t(n)};
     std::vector<Hit> run(n);
+    std::vector<Ray> ray(n);  // re-based once (accel/rebase.h); the GPU stages re-base on every read
+    std::vector<float> shift(n);
     std::vector<uint32_t> active, queue(n);
     active.reserve(n);
     for (size_t i = 0; i < n; ++i) {
       run[i] = miss_hit();
+      ray[i] = rebased(built_.rebase, rays[i], &shift[i]);
       if (ray_is_valid(rays[i])) {
-        run[i].t = rays[i].tmax;
+        run[i].t = ray[i].tmax;
         active.push_back(uint32_t(i));
       } else if (any_hit) {
         occ[i] = 0;
@@ -88,7 +91,7 @@ class CpuBackend final : public Backend {
         occ[r] = 0;
       } else {
         Hit h = run[r];
-        if (!h.valid()) h.t = INFINITY;
+        h.t = h.valid() ? unrebase_t(h.t, shift[r]) : INFINITY;
         hits[r] = h;
       }
     };
@@ -97,7 +100,7 @@ class CpuBackend final : public Backend {
       parallel_for(active.size(), kRayGrain, opt_.threads, [&](size_t b, size_t e) {
         for (size_t k = b; k < e; ++k) {
           const uint32_t r = active[k];
-          if (bvh_wavefront_traverse(view, rays[r], run[r].t, r, node[r], sp[r], stack, &leaf[r])) queue[queued++] = r;
+          if (bvh_wavefront_traverse(view, ray[r], run[r].t, r, node[r], sp[r], stack, &leaf[r])) queue[queued++] = r;
           else finish(r);
         }
       });
@@ -107,12 +110,12 @@ class CpuBackend final : public Backend {
           const uint32_t r = queue[k];
           if (any_hit) {
             Hit h = run[r];
-            if (bvh_wavefront_intersect<true>(view, prims, rays[r], leaf[r], h)) {
+            if (bvh_wavefront_intersect<true>(view, prims, ray[r], leaf[r], h)) {
               occ[r] = 1;
               continue;
             }
           } else {
-            bvh_wavefront_intersect<false>(view, prims, rays[r], leaf[r], run[r]);
+            bvh_wavefront_intersect<false>(view, prims, ray[r], leaf[r], run[r]);
           }
           active[kept++] = r;
         }

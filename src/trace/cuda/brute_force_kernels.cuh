@@ -48,6 +48,7 @@ __global__ void __launch_bounds__(kBruteBlock) brute_shared_triangles(PrimitiveV
   Ray ray{Vec3f(), 1.f, Vec3f(0.f, 0.f, 1.f), 0.f};  // inactive threads: an invalid ray
   if (i < n) ray = rays[i];
   const bool active = ray_is_valid(ray);
+  const float shift = active ? rebase_ray(p.rebase, ray) : 0.f;
   PrimLeaf<A, AnyHit, false> leaf(reinterpret_cast<const PackedPrim*>(tile_words), ray);
   Hit hit = miss_hit();
   hit.t = active ? ray.tmax : 0.f;
@@ -64,6 +65,7 @@ __global__ void __launch_bounds__(kBruteBlock) brute_shared_triangles(PrimitiveV
   }
   if (i >= n) return;
   if (!hit.valid()) hit = miss_hit();
+  else hit.t = unrebase_t(hit.t, shift);
   write_result<AnyHit>(hit, i, hits, occ);
 }
 
@@ -79,9 +81,11 @@ __global__ void __launch_bounds__(kBruteBlock) brute_ray_per_block(PrimitiveView
   __shared__ Hit warp_best[kBruteBlock / 32];
   constexpr uint32_t kAnyHitPoll = 16;  // primitives per thread between block-wide "anyone hit?" votes
   for (uint32_t r = blockIdx.x; r < n; r += gridDim.x) {
-    const Ray ray = rays[r];
+    Ray ray = rays[r];
     Hit hit = miss_hit();
+    float shift = 0.f;
     if (ray_is_valid(ray)) {  // uniform over the block
+      shift = rebase_ray(p.rebase, ray);
       hit.t = ray.tmax;
       PrimLeaf<A, AnyHit, false> leaf(p.prims, ray);
       constexpr uint32_t kChunk = AnyHit ? kBruteBlock * kAnyHitPoll : 0xFFFFFFFFu;
@@ -109,6 +113,7 @@ __global__ void __launch_bounds__(kBruteBlock) brute_ray_per_block(PrimitiveView
     if (threadIdx.x == 0) {
       Hit best = warp_best[0];
       for (int w = 1; w < kBruteBlock / 32; ++w) hit_min(best, warp_best[w]);
+      if (best.valid()) best.t = unrebase_t(best.t, shift);
       write_result<AnyHit>(best, r, hits, occ);
     }
     __syncthreads();

@@ -7,7 +7,7 @@ namespace cutrace::cuda {
 
 void launch_brute(BruteMapping mapping, TriangleAlgo algo, const LaunchArgs& a, uint32_t persistent_blocks,
                   KernelInfo* info) {
-  const PrimitiveView view{a.prims, a.num_prims};
+  const PrimitiveView view{a.prims, a.num_prims, a.rebase};
   dispatch_triangle_algo(algo, [&](auto tag) {
     constexpr TriangleAlgo A = decltype(tag)::value;
     if (a.stats) {  // statistics are counted on the one-thread-per-ray mapping

@@ -54,7 +54,7 @@ class CudaBackend final : public Backend {
     if (n > 0xFFFFFFFFull) throw Error("at most 2^32-1 rays per call");
     const cudaStream_t s = static_cast<cudaStream_t>(stream);
     const cuda::LaunchArgs args{prims_.get(), uint32_t(built_.prims.size()), d_rays, uint32_t(n),
-                                any_hit ? nullptr : d_hits, any_hit ? d_occ : nullptr, d_stats, s, opt_.kernel, counter_.get()};
+                                any_hit ? nullptr : d_hits, any_hit ? d_occ : nullptr, d_stats, s, opt_.kernel, counter_.get(), built_.rebase};
     cuda::EventTimer timer;
     timer.start(s);
     launch(args, nullptr);
@@ -66,7 +66,7 @@ class CudaBackend final : public Backend {
     KernelInfo info;
     const cuda::LaunchArgs args{prims_.get(), uint32_t(built_.prims.size()), nullptr, 0, nullptr,
                                 any_hit ? reinterpret_cast<uint8_t*>(1) : nullptr, nullptr, nullptr,  // occ set: any-hit
-                                opt_.kernel, nullptr};
+                                opt_.kernel, nullptr, built_.rebase};
     launch(args, &info);
     return info;
   }

@@ -19,6 +19,7 @@ struct LaunchArgs {
   cudaStream_t stream;
   TraceKernel kernel = TraceKernel::Megakernel;  ///< kernel organisation (statistics: always megakernel)
   uint32_t* counter = nullptr;                   ///< persistent kernels: one device word (the ray fetch counter)
+  RebaseFrame rebase;                            ///< far origins are re-based against this box (accel/rebase.h)
 };
 
 /// Blocks of `block` threads that fill the GPU once with `kernel` (SMs × resident blocks per SM).

@@ -39,8 +39,8 @@ struct WfState {
 };
 
 template <bool AnyHit>
-__global__ void __launch_bounds__(kWfBlock) wf_init(const Ray* rays, uint32_t n, Hit* hits, WfState st, uint32_t* active,
-                                                     uint32_t* counters) {
+__global__ void __launch_bounds__(kWfBlock) wf_init(RebaseFrame rebase, const Ray* rays, uint32_t n, Hit* hits, WfState st,
+                                                     uint32_t* active, uint32_t* counters) {
   const uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
   if (i == 0) {
     counters[0] = n;
@@ -52,13 +52,14 @@ __global__ void __launch_bounds__(kWfBlock) wf_init(const Ray* rays, uint32_t n,
   active[i] = i;
   if (!AnyHit) {
     Hit h = miss_hit();
-    h.t = rays[i].tmax;
+    float shift;
+    h.t = rebased(rebase, rays[i], &shift).tmax;
     hits[i] = h;
   }
 }
 
 template <bool AnyHit>
-__global__ void __launch_bounds__(kWfBlock) wf_traverse(BvhView view, const Ray* rays, Hit* hits, uint8_t* occ, WfState st,
+__global__ void __launch_bounds__(kWfBlock) wf_traverse(BvhView view, RebaseFrame rebase, const Ray* rays, Hit* hits, uint8_t* occ, WfState st,
                                                          const uint32_t* in, const uint32_t* in_count, uint32_t* out,
                                                          uint32_t* out_count, uint32_t* clear) {
   if (blockIdx.x == 0 && threadIdx.x == 0) *clear = 0;
@@ -69,7 +70,8 @@ __global__ void __launch_bounds__(kWfBlock) wf_traverse(BvhView view, const Ray*
     uint32_t r = 0;
     if (k < count) {
       r = in[k];
-      const Ray ray = rays[r];
+      float shift;
+      const Ray ray = rebased(rebase, rays[r], &shift);
       if (!ray_is_valid(ray)) {
         if (AnyHit) occ[r] = 0;
         else hits[r] = miss_hit();
@@ -85,7 +87,7 @@ __global__ void __launch_bounds__(kWfBlock) wf_traverse(BvhView view, const Ray*
           occ[r] = 0;
         } else {
           Hit h = hits[r];
-          if (!h.valid()) h.t = INFINITY;
+          h.t = h.valid() ? unrebase_t(h.t, shift) : INFINITY;
           hits[r] = h;
         }
       }
@@ -96,7 +98,7 @@ __global__ void __launch_bounds__(kWfBlock) wf_traverse(BvhView view, const Ray*
 }
 
 template <bool AnyHit>
-__global__ void __launch_bounds__(kWfBlock) wf_intersect(BvhView view, const PackedPrim* prims, const Ray* rays, Hit* hits,
+__global__ void __launch_bounds__(kWfBlock) wf_intersect(BvhView view, const PackedPrim* prims, RebaseFrame rebase, const Ray* rays, Hit* hits,
                                                           uint8_t* occ, WfState st, const uint32_t* in, const uint32_t* in_count,
                                                           uint32_t* out, uint32_t* out_count, uint32_t* clear) {
   if (blockIdx.x == 0 && threadIdx.x == 0) *clear = 0;
@@ -107,7 +109,8 @@ __global__ void __launch_bounds__(kWfBlock) wf_intersect(BvhView view, const Pac
     uint32_t r = 0;
     if (k < count) {
       r = in[k];
-      const Ray ray = rays[r];
+      float shift;
+      const Ray ray = rebased(rebase, rays[r], &shift);
       if (AnyHit) {
         Hit h = miss_hit();
         h.t = ray.tmax;
@@ -128,15 +131,15 @@ template <bool AnyHit>
 void run(const BvhView& view, const LaunchArgs& a, WavefrontBuffers& b) {
   const WfState st{b.node.get(), b.sp.get(), b.leaf.get(), WavefrontStack{b.stack_nodes.get(), b.stack_ts.get(), a.n}};
   uint32_t* c = b.counters.get();
-  wf_init<AnyHit><<<(a.n + kWfBlock - 1) / kWfBlock, kWfBlock, 0, a.stream>>>(a.rays, a.n, a.hits, st, b.active[0].get(), c);
+  wf_init<AnyHit><<<(a.n + kWfBlock - 1) / kWfBlock, kWfBlock, 0, a.stream>>>(a.rebase, a.rays, a.n, a.hits, st, b.active[0].get(), c);
   check_launch("wavefront init kernel");
   static const uint32_t grid_t = resident_blocks(reinterpret_cast<const void*>(wf_traverse<AnyHit>), kWfBlock);
   static const uint32_t grid_i = resident_blocks(reinterpret_cast<const void*>(wf_intersect<AnyHit>), kWfBlock);
   for (uint32_t step = 0;; ++step) {
     const uint32_t p = step & 1u, q = p ^ 1u;
-    wf_traverse<AnyHit><<<grid_t, kWfBlock, 0, a.stream>>>(view, a.rays, a.hits, a.occ, st, b.active[p].get(), c + p,
+    wf_traverse<AnyHit><<<grid_t, kWfBlock, 0, a.stream>>>(view, a.rebase, a.rays, a.hits, a.occ, st, b.active[p].get(), c + p,
                                                            b.leaf_queue.get(), c + 2 + p, c + q);
-    wf_intersect<AnyHit><<<grid_i, kWfBlock, 0, a.stream>>>(view, a.prims, a.rays, a.hits, a.occ, st, b.leaf_queue.get(),
+    wf_intersect<AnyHit><<<grid_i, kWfBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.hits, a.occ, st, b.leaf_queue.get(),
                                                             c + 2 + p, b.active[q].get(), c + q, c + 2 + q);
     if ((step + 1) % kCheckEvery == 0) {
       check_launch("wavefront stage kernels");
