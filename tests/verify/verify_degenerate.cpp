@@ -3,6 +3,7 @@
 // triangles, coordinates from 1e-8 to 1e8. No crash, no hang, degenerates never hit, and every
 // structure agrees with brute force.
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -168,6 +169,28 @@ TEST(VerifyDegenerate, ScaledCopiesFrom1eMinus8To1e8AgreeWithBruteForce) {
     for (Vec3f& p : s.positions) p = p * scale;
     const std::vector<Ray> rays = test::oracle_rays(s, sized(3000, 100000), 21);
     expect_agrees_with_brute(s, rays, {}, "torus scaled by " + std::to_string(scale));
+  }
+}
+
+// Rays from 10 to 10^7 scene sizes away (re-based next to the scene, accel/rebase.h), at a torus
+// of size 1 and one of size 1e-6 moved to (3, -2, 1): every structure as brute force. They are
+// aimed at random points of the torus' box; far away the rounded origin and direction pass beside
+// it for many, which must be misses for every structure alike.
+TEST(VerifyDegenerate, RaysFromFarAwayAgreeWithBruteForce) {
+  for (float scale : {1.f, 1e-6f}) {
+    Scene s = make_torus(Vec3f(0.f), 1.f, 0.3f, 24, 12);
+    for (Vec3f& p : s.positions) p = p * scale + (scale < 1.f ? Vec3f(3.f, -2.f, 1.f) : Vec3f(0.f));
+    const Aabb b = s.bounds();
+    const float size = length(b.extent());
+    Pcg32 rng(33);
+    std::vector<Ray> rays;
+    for (size_t i = sized(3000, 100000); i > 0; --i) {
+      const Vec3f target = b.lo + b.extent() * Vec3f(rng.next_float(), rng.next_float(), rng.next_float());
+      const Vec3f away = normalize(Vec3f(rng.next_float() - 0.5f, rng.next_float() - 0.5f, rng.next_float() - 0.5f));
+      const Vec3f org = target + away * (size * std::pow(10.f, 1.f + 6.f * rng.next_float()));
+      rays.push_back(Ray{org, 0.f, normalize(target - org), INFINITY});
+    }
+    expect_agrees_with_brute(s, rays, {}, "torus of size " + std::to_string(size) + " seen from afar");
   }
 }
 
