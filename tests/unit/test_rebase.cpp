@@ -9,6 +9,7 @@
 #include "cutrace/accel/brute_force.h"
 #include "cutrace/build/builder.h"
 #include "cutrace/core/rng.h"
+#include "cutrace/scene/procedural.h"
 #include "cutrace/scene/scene.h"
 #include "cutrace/trace/tracer.h"
 
@@ -31,12 +32,18 @@ TEST(Rebase, NearMissingAndUnframedRaysAreLeftAsGiven) {
   const RebaseFrame f = unit_frame();
   const Ray near{Vec3f(0.2f, 0.1f, -4.f), 0.f, Vec3f(0.f, 0.f, 1.f), INFINITY};  // entry 3 away, diagonal 3.46
   const Ray miss{Vec3f(5.f, 0.f, -1e6f), 0.f, Vec3f(0.f, 0.f, 1.f), INFINITY};
-  const Ray cut{Vec3f(0.f, 0.f, -1e6f), 0.f, Vec3f(0.f, 0.f, 1.f), 10.f};  // ends long before the box
-  for (const Ray& given : {near, miss, cut}) {
+  const Ray behind{Vec3f(0.f, 0.f, 1e6f), 0.f, Vec3f(0.f, 0.f, 1.f), INFINITY};
+  const Ray inside{Vec3f(0.5f, 0.f, 0.f), 0.f, Vec3f(1.f, 0.f, 0.f), INFINITY};
+  for (const Ray& given : {near, miss, behind, inside}) {
     Ray r = given;
     EXPECT_EQ(rebase_ray(f, r), 0.f);
     EXPECT_TRUE(same_ray(r, given));
   }
+  // the shift depends on the line only: a ray that ends long before the box moves too, and its
+  // interval becomes empty
+  Ray cut{Vec3f(0.f, 0.f, -1e6f), 0.f, Vec3f(0.f, 0.f, 1.f), 10.f};
+  EXPECT_GT(rebase_ray(f, cut), 0.f);
+  EXPECT_FALSE(cut.tmin <= cut.tmax);
   Ray r{Vec3f(0.f, 0.f, -1e6f), 0.f, Vec3f(0.f, 0.f, 1.f), INFINITY};
   const Ray given = r;
   EXPECT_EQ(rebase_ray(RebaseFrame{}, r), 0.f);  // empty box: nothing is re-based
@@ -83,7 +90,9 @@ TEST(Rebase, FarRaysStartHalfADiagonalBeforeTheBoxOnTheSameLine) {
     EXPECT_NEAR(along, double(s), 1e-6 * double(s)) << k;
     float t0, t1;
     ASSERT_TRUE(intersect_box(f.box, BoxRay(r), r.tmin, r.tmax, &t0, &t1)) << k;
-    EXPECT_NEAR(t0 * length(r.dir), 0.5f * f.reach, 1e-3f) << k;
+    // half a diagonal before the box, or up to a float step of the shift more (rounded down)
+    EXPECT_GE(t0 * length(r.dir), 0.5f * f.reach - 1e-3f) << k;
+    EXPECT_LE(t0 * length(r.dir), 0.5f * f.reach + 1e-3f + 1.2e-7f * s * length(r.dir)) << k;
     EXPECT_EQ(r.tmin, 0.f);
     EXPECT_FLOAT_EQ(r.tmax, 1e30f - s);
   }
@@ -144,6 +153,43 @@ TEST(Rebase, TinyTriangleSeenFromAfarIsHitWhereTheExactLineCrossesIt) {
     }
     EXPECT_EQ(wrong, 0u) << to_string(kind);
     EXPECT_EQ(far_t, 0u) << to_string(kind);
+  }
+}
+
+/// Walking along a re-based ray by raising tmin to the next float after each hit (how counting and
+/// all-hits queries work) meets each surface once: a closed icosphere seen from 2 to 10^5 radii
+/// away, lines through its inside, exactly two hits for every structure.
+TEST(Rebase, WalkingAlongAFarRayMeetsEachSurfaceOnce) {
+  const Scene s = make_icosphere(Vec3f(0.f), 1.f, 3);
+  Pcg32 rng(17);
+  std::vector<Ray> rays;
+  for (int k = 0; k < 2000; ++k) {
+    const Vec3f target = Vec3f(rng.next_float() - 0.5f, rng.next_float() - 0.5f, rng.next_float() - 0.5f);
+    const Vec3f away = normalize(Vec3f(rng.next_float() - 0.5f, rng.next_float() - 0.5f, rng.next_float() - 0.5f));
+    const Vec3f org = target + away * std::pow(10.f, 0.3f + 4.7f * rng.next_float());
+    rays.push_back(Ray{org, 0.f, normalize(target - org), INFINITY});
+  }
+  for (AccelKind kind : {AccelKind::Brute, AccelKind::Grid, AccelKind::HGrid, AccelKind::Bvh, AccelKind::KdTree,
+                         AccelKind::Cwbvh}) {
+    TraceOptions opt;
+    opt.accel = kind;
+    Tracer tracer(s, opt);
+    std::vector<Ray> walk = rays;
+    std::vector<int> count(rays.size(), 0);
+    std::vector<Hit> hits(rays.size());
+    for (int step = 0; step < 4; ++step) {
+      tracer.closest_hit(walk.data(), walk.size(), hits.data());
+      for (size_t i = 0; i < walk.size(); ++i)
+        if (hits[i].valid()) {
+          ++count[i];
+          walk[i].tmin = std::nextafter(hits[i].t, INFINITY);
+        } else {
+          walk[i].tmin = INFINITY;  // done: an empty interval from now on
+        }
+    }
+    size_t wrong = 0;
+    for (int c : count) wrong += c != 2;
+    EXPECT_EQ(wrong, 0u) << to_string(kind);
   }
 }
 

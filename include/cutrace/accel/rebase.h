@@ -33,30 +33,51 @@ struct RebaseFrame {
   float reach = 0.f;   ///< the box diagonal
 };
 
-/// Re-bases `ray` (valid) when its entry into f.box is more than one box diagonal from its
-/// origin: the origin moves to half a diagonal before the entry (in front of every box the
-/// traversal tests, so box distances stay positive, as the conservative slab test needs). Returns
-/// the shift s to add to its hit distances (0 when the ray is left as given).
+/// The smallest float ≥ d, and the largest float ≤ d (d finite or ±inf).
+CT_HDI float float_at_or_above(double d) {
+  const float f = float(d);
+  return double(f) < d ? nextafterf(f, INFINITY) : f;
+}
+CT_HDI float float_at_or_below(double d) {
+  const float f = float(d);
+  return double(f) > d ? nextafterf(f, -INFINITY) : f;
+}
+
+/// Re-bases `ray` (valid) when the entry of its line into f.box is more than one box diagonal
+/// ahead of its origin: the origin moves to half a diagonal before the entry (in front of every box
+/// the traversal tests, so box distances stay positive, as the conservative slab test needs). A
+/// ray whose tmax ends before that point is moved too; its interval is then empty: a miss.
+/// Returns the shift s to add to its hit distances (0 when the ray is left as given).
+///
+/// The shift depends on the origin and direction only, not on [tmin, tmax], so queries that walk
+/// along a ray by raising tmin (counting, all hits) see the same re-based ray every time; and the
+/// interval maps to the smallest float ≥ tmin − s and the largest ≤ tmax − s, so a re-based
+/// distance t' is inside it exactly when t' + s is inside [tmin, tmax]: a hit at t is never found
+/// again by a query whose tmin is the next float after t, and none in the interval is lost.
 CT_HDI float rebase_ray(const RebaseFrame& f, Ray& ray) {
   const BoxRay br(ray);
   float t0, t1;
-  if (!intersect_box(f.box, br, ray.tmin, ray.tmax, &t0, &t1)) return 0.f;
+  if (!intersect_box(f.box, br, 0.f, INFINITY, &t0, &t1)) return 0.f;
   const float len = sqrtf(dot(ray.dir, ray.dir));
   if (!(t0 * len > f.reach)) return 0.f;
   // The entry again, in double: the float one is off by ~ε × the distance, which for a ray 10^7
   // box sizes away is more than the box. Axes the ray does not move along passed the float test.
-  double entry = double(ray.tmin);
+  double entry = 0.0;
   for (int a = 0; a < 3; ++a) {
     const double d = double(ray.dir[a]);
     if (d != 0.0) entry = fmax(entry, (double(d > 0.0 ? f.box.lo[a] : f.box.hi[a]) - double(ray.org[a])) / d);
   }
-  const double s = entry - 0.5 * double(f.reach) / double(len);
-  if (!(s > 0.0)) return 0.f;
+  // a float, so that t = t' + shift maps distances exactly (below); rounded down, so the new
+  // origin stays before the box even where a float step of the shift exceeds the box (rays 10^7
+  // box sizes away and more: their origin then lands up to ε × the distance before the box)
+  const float shift = float_at_or_below(entry - 0.5 * double(f.reach) / double(len));
+  if (!(shift > 0.f)) return 0.f;
+  const double s = double(shift);
   ray.org = Vec3f(float(double(ray.org.x) + double(ray.dir.x) * s), float(double(ray.org.y) + double(ray.dir.y) * s),
                   float(double(ray.org.z) + double(ray.dir.z) * s));
-  const float shift = float(s);
-  ray.tmin = fmaxf(ray.tmin - shift, 0.f);  // nothing lies between the old origin and the new one
-  ray.tmax -= shift;
+  // nothing lies between the old origin and the new one: a tmin before the new origin becomes 0
+  ray.tmin = fmaxf(float_at_or_above(double(ray.tmin) - s), 0.f);
+  ray.tmax = float_at_or_below(double(ray.tmax) - s);
   return shift;
 }
 
