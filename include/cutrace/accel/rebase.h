@@ -16,10 +16,10 @@
 /// and the hit distance shifted back (t = s + t'). The moved origin is as near the scene as the
 /// origins the builders pad their cells for (src/build/grid_builder.h), so every test is as
 /// accurate as for a ray starting at the scene; the line itself moves by at most half an ulp of
-/// the new origin's coordinates. All
-/// structures and backends re-base alike (one box, the primitives' own, for all of them), so they
-/// keep answering the same for the same ray. Rays from within a diagonal of the box, which
-/// includes every secondary ray spawned from a hit, are traced as given.
+/// the new origin's coordinates. All structures and backends re-base alike (one box, the
+/// primitives' own, for all of them), so they keep answering the same for the same ray. Rays from
+/// within a diagonal of the box, which includes every secondary ray spawned from a hit, are traced
+/// as given.
 
 #include <cmath>
 
