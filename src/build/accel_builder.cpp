@@ -48,10 +48,9 @@ std::vector<Aabb> prim_boxes(const std::vector<PackedPrim>& prims) {
 }
 
 RebaseFrame make_rebase_frame(const std::vector<PackedPrim>& prims) {
-  RebaseFrame f;
-  for (const PackedPrim& p : prims) f.box.extend(prim_build_box(p));
-  if (!f.box.empty()) f.reach = length(f.box.extent());
-  return f;
+  Aabb box;
+  for (const PackedPrim& p : prims) box.extend(prim_build_box(p));
+  return RebaseFrame::around(box);
 }
 
 const char* to_string(AccelKind k) {

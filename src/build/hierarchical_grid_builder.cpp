@@ -15,6 +15,7 @@
 
 #include "build/grid_builder.h"
 #include "cutrace/accel/hierarchical_grid.h"
+#include "cutrace/core/bits.h"
 #include "cutrace/core/error.h"
 
 namespace cutrace {
@@ -34,8 +35,8 @@ Aabb top_cell_box(const grid_build::Frame& top, uint32_t x, uint32_t y, uint32_t
   for (int a = 0; a < 3; ++a) {
     const double lo = double(top.g.lo[a]) + double(c[a]) * top.g.cell[a] - top.pad[a];
     const double hi = double(top.g.lo[a]) + double(c[a] + 1) * top.g.cell[a] + top.pad[a];
-    b.lo[a] = float(lo) > lo ? std::nextafter(float(lo), -INFINITY) : float(lo);
-    b.hi[a] = float(hi) < hi ? std::nextafter(float(hi), INFINITY) : float(hi);
+    b.lo[a] = float_at_or_below(lo);
+    b.hi[a] = float_at_or_above(hi);
   }
   return b;
 }

@@ -16,12 +16,7 @@
 namespace cutrace {
 namespace {
 
-RebaseFrame unit_frame() {  // the box [-1, 1]^3
-  RebaseFrame f;
-  f.box = Aabb{Vec3f(-1.f), Vec3f(1.f)};
-  f.reach = length(f.box.extent());
-  return f;
-}
+RebaseFrame unit_frame() { return RebaseFrame::around(Aabb{Vec3f(-1.f), Vec3f(1.f)}); }  // the box [-1, 1]^3
 
 bool same_ray(const Ray& a, const Ray& b) {
   return a.org.x == b.org.x && a.org.y == b.org.y && a.org.z == b.org.z && a.dir.x == b.dir.x && a.dir.y == b.dir.y &&

@@ -23,6 +23,7 @@
 
 #include <cmath>
 
+#include "cutrace/core/bits.h"
 #include "cutrace/geometry/box.h"
 
 namespace cutrace {
@@ -31,17 +32,10 @@ namespace cutrace {
 struct RebaseFrame {
   Aabb box;            ///< empty (the default): nothing is re-based
   float reach = 0.f;   ///< the box diagonal
-};
 
-/// The smallest float ≥ d, and the largest float ≤ d (d finite or ±inf).
-CT_HDI float float_at_or_above(double d) {
-  const float f = float(d);
-  return double(f) < d ? nextafterf(f, INFINITY) : f;
-}
-CT_HDI float float_at_or_below(double d) {
-  const float f = float(d);
-  return double(f) > d ? nextafterf(f, -INFINITY) : f;
-}
+  /// The frame of box `b` (an empty box re-bases nothing).
+  CT_HDI static RebaseFrame around(const Aabb& b) { return RebaseFrame{b, b.empty() ? 0.f : length(b.extent())}; }
+};
 
 /// Re-bases `ray` (valid) when the entry of its line into f.box is more than one box diagonal
 /// ahead of its origin: the origin moves to half a diagonal before the entry (in front of every box
