@@ -40,9 +40,9 @@ add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off>)
 
 # ---- the library: core headers + host code + (optionally) CUDA kernels
 file(GLOB CUTRACE_SOURCES CONFIGURE_DEPENDS
-     src/core/*.cpp src/scene/*.cpp src/build/*.cpp src/trace/*.cpp src/trace/cpu/*.cpp src/render/*.cpp)
+     src/core/*.cpp src/scene/*.cpp src/builders/*.cpp src/trace/*.cpp src/trace/cpu/*.cpp src/render/*.cpp)
 if(CUTRACE_HAS_CUDA)
-  file(GLOB CUTRACE_CUDA_SOURCES CONFIGURE_DEPENDS src/trace/cuda/*.cu src/build/cuda/*.cu src/render/*.cu)
+  file(GLOB CUTRACE_CUDA_SOURCES CONFIGURE_DEPENDS src/core/cuda/*.cu src/trace/cuda/*.cu src/builders/cuda/*.cu src/render/*.cu)
   list(APPEND CUTRACE_SOURCES ${CUTRACE_CUDA_SOURCES})
 endif()
 add_library(cutrace_lib STATIC ${CUTRACE_SOURCES})

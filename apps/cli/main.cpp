@@ -16,7 +16,7 @@
 #include "bench.h"
 #include "cli_util.h"
 #include "views.h"
-#include "cutrace/build/builder.h"
+#include "cutrace/builders/builder.h"
 #include "cutrace/core/error.h"
 #include "cutrace/render/renderer.h"
 #include "cutrace/scene/loaders.h"

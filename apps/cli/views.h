@@ -3,7 +3,7 @@
 #include <string>
 #include <vector>
 
-#include "cutrace/render/camera.h"
+#include "cutrace/scene/camera.h"
 
 namespace cutrace {
 

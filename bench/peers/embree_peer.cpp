@@ -25,7 +25,7 @@
 #include "cutrace/scene/loaders.h"
 #include "cutrace/trace/ray_io.h"
 #include "cutrace/trace/tracer.h"
-#include "trace/cpu/parallel.h"
+#include "cutrace/core/parallel.h"
 
 #ifndef CUTRACE_GIT_COMMIT
 #define CUTRACE_GIT_COMMIT "unknown"

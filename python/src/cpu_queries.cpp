@@ -6,7 +6,7 @@
 
 #include "cutrace/core/error.h"
 #include "query_pipeline.h"
-#include "trace/cpu/parallel.h"
+#include "cutrace/core/parallel.h"
 
 namespace cutrace::py {
 namespace {

@@ -7,7 +7,7 @@
 #include <cuda/std/functional>
 
 #include "query_pipeline.h"
-#include "trace/cuda/cuda_util.h"
+#include "core/cuda/cuda_util.h"
 
 namespace cutrace::py {
 namespace gpu {

@@ -4,7 +4,7 @@
 
 #include "cutrace/trace/dispatch.h"
 #include "render/render_setup.h"
-#include "trace/cuda/cuda_util.h"
+#include "core/cuda/cuda_util.h"
 
 namespace cutrace {
 namespace {

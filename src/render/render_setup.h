@@ -3,7 +3,7 @@
 #include <vector>
 
 #include "cutrace/render/renderer.h"
-#include "cutrace/build/builder.h"
+#include "cutrace/builders/builder.h"
 #include "cutrace/geometry/primitive.h"
 #include "cutrace/render/whitted.h"
 #include "cutrace/trace/dispatch.h"

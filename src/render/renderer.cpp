@@ -8,7 +8,7 @@
 #include "cutrace/core/error.h"
 #include "cutrace/trace/dispatch.h"
 #include "render/render_setup.h"
-#include "trace/cpu/parallel.h"
+#include "cutrace/core/parallel.h"
 
 namespace cutrace {
 namespace {

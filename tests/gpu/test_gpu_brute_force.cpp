@@ -15,7 +15,7 @@
 #include "test_util.h"
 
 #if CUTRACE_HAS_CUDA
-#include "trace/cuda/cuda_util.h"
+#include "core/cuda/cuda_util.h"
 #endif
 
 using namespace cutrace;

@@ -10,7 +10,7 @@
 #include <cstdio>
 #include <cstring>
 
-#include "cutrace/build/builder.h"
+#include "cutrace/builders/builder.h"
 #include "cutrace/core/error.h"
 #include "cutrace/scene/loaders.h"
 #include "cutrace/trace/tracer.h"
@@ -18,8 +18,8 @@
 #include "test_util.h"
 
 #if CUTRACE_HAS_CUDA
-#include "build/bvh_builder.h"
-#include "build/cuda/gpu_bvh_builder.h"
+#include "builders/bvh_builder.h"
+#include "builders/cuda/gpu_bvh_builder.h"
 #endif
 
 using namespace cutrace;

@@ -13,7 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cutrace/core/rng.h"
-#include "cutrace/render/camera.h"
+#include "cutrace/scene/camera.h"
 #include "cutrace/scene/loaders.h"
 #include "cutrace/trace/ray_io.h"
 #include "cutrace/trace/tracer.h"

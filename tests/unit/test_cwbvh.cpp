@@ -10,12 +10,12 @@
 #include <string>
 #include <vector>
 
-#include "build/cwbvh_builder.h"
+#include "builders/cwbvh_builder.h"
 #include "cutrace/accel/bvh.h"
 #include "cutrace/accel/cwbvh.h"
 #include "cutrace/accel/leaf.h"
 #include "cutrace/core/rng.h"
-#include "cutrace/render/camera.h"
+#include "cutrace/scene/camera.h"
 #include "cutrace/render/ray_kinds.h"
 #include "cutrace/scene/loaders.h"
 #include "cutrace/scene/procedural.h"

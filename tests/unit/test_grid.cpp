@@ -9,7 +9,7 @@
 #include <limits>
 #include <set>
 
-#include "build/grid_builder.h"
+#include "builders/grid_builder.h"
 #include "cutrace/accel/hierarchical_grid.h"
 #include "cutrace/accel/uniform_grid.h"
 #include "cutrace/core/error.h"

@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "build/kdtree_builder.h"
+#include "builders/kdtree_builder.h"
 #include "cutrace/accel/kdtree.h"
 #include "cutrace/core/error.h"
 #include "cutrace/core/rng.h"

@@ -9,9 +9,9 @@
 #include <cstdio>
 #include <vector>
 
-#include "build/bvh_builder.h"
-#include "build/lbvh_builder.h"
-#include "cutrace/build/ploc.h"
+#include "builders/bvh_builder.h"
+#include "builders/lbvh_builder.h"
+#include "cutrace/builders/ploc.h"
 #include "cutrace/core/error.h"
 #include "cutrace/scene/loaders.h"
 #include "cutrace/trace/tracer.h"

@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "cutrace/accel/brute_force.h"
-#include "cutrace/build/builder.h"
+#include "cutrace/builders/builder.h"
 #include "cutrace/core/rng.h"
 #include "cutrace/scene/procedural.h"
 #include "cutrace/scene/scene.h"

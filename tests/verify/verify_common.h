@@ -14,7 +14,7 @@
 #include <tuple>
 #include <vector>
 
-#include "cutrace/build/builder.h"
+#include "cutrace/builders/builder.h"
 #include "cutrace/core/error.h"
 #include "cutrace/scene/scene.h"
 #include "cutrace/trace/tracer.h"

@@ -158,7 +158,7 @@ INSTANTIATE_TEST_SUITE_P(Trees, VerifyCoincident,
                          ::testing::Values(AccelKind::Bvh, AccelKind::BvhStackless, AccelKind::KdTree),
                          accel_name);
 // The grids size themselves by density × primitives, and every copy covers every cell of the
-// triangle: without the reference budget (src/build/grid_builder.h) 100k coincident triangles
+// triangle: without the reference budget (src/builders/grid_builder.h) 100k coincident triangles
 // needed ~10^10 references (minutes, then out of memory); now the resolution is lowered to fit.
 INSTANTIATE_TEST_SUITE_P(Grids, VerifyCoincident, ::testing::Values(AccelKind::Grid, AccelKind::HGrid),
                          accel_name);

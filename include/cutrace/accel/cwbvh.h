@@ -3,7 +3,7 @@
 /// 8-wide compressed BVH (Ylitie, Karras, Laine, "Efficient Incoherent Ray Traversal on GPUs
 /// Through Compressed Wide BVHs", HPG 2017) and its traversal (host and device).
 ///
-/// The tree is a conversion of the binary BVH (src/build/cwbvh_builder.cpp). A node (80 bytes, five
+/// The tree is a conversion of the binary BVH (src/builders/cwbvh_builder.cpp). A node (80 bytes, five
 /// 16-byte words) holds up to eight children: their boxes quantized to 8 bits per plane on a grid
 /// with origin `p` and a power-of-two spacing 2^(e − 127) per axis, and one `meta` byte each:
 ///   empty:  0

@@ -14,7 +14,7 @@
 /// its origin is re-based — its origin moved along the ray to half a diagonal before the entry
 /// (computed in double, rounded once) and its [tmin, tmax] shifted by that parameter s — traced,
 /// and the hit distance shifted back (t = s + t'). The moved origin is as near the scene as the
-/// origins the builders pad their cells for (src/build/grid_builder.h), so every test is as
+/// origins the builders pad their cells for (src/builders/grid_builder.h), so every test is as
 /// accurate as for a ray starting at the scene; the line itself moves by at most half an ulp of
 /// the new origin's coordinates. All structures and backends re-base alike (one box, the
 /// primitives' own, for all of them), so they keep answering the same for the same ray. Rays from

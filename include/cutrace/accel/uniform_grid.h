@@ -11,7 +11,7 @@
 /// cell c references prim_ids[cell_begin[c] .. cell_begin[c + 1]) (CSR), indices into the primitive
 /// array, which the grid builder leaves in id order. The builder assigns a primitive to every cell
 /// that its box, and for a triangle the triangle itself, overlaps once grown by a bound on the
-/// traversal's rounding error (see src/build/grid_builder.h), so float cell decisions never lose a
+/// traversal's rounding error (see src/builders/grid_builder.h), so float cell decisions never lose a
 /// hit (ray origins are within reach of the scene: farther ones are re-based, accel/rebase.h).
 ///
 /// Resolution: cells ≈ grid_density × N (capped by grid_max_cells ≤ 1024³), then lowered (every

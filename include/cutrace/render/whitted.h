@@ -14,7 +14,7 @@
 #include "cutrace/core/ray.h"
 #include "cutrace/geometry/sphere.h"
 #include "cutrace/geometry/triangle.h"
-#include "cutrace/render/material.h"
+#include "cutrace/scene/material.h"
 
 namespace cutrace {
 

@@ -11,8 +11,8 @@
 
 #include "cutrace/core/aabb.h"
 #include "cutrace/geometry/sphere.h"
-#include "cutrace/render/camera.h"
-#include "cutrace/render/material.h"
+#include "cutrace/scene/camera.h"
+#include "cutrace/scene/material.h"
 
 namespace cutrace {
 

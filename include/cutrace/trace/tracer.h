@@ -16,7 +16,7 @@
 
 #include "cutrace/accel/accel.h"
 #include "cutrace/accel/leaf.h"
-#include "cutrace/build/builder.h"
+#include "cutrace/builders/builder.h"
 #include "cutrace/scene/scene.h"
 
 namespace cutrace {

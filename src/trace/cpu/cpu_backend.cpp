@@ -6,7 +6,7 @@
 #include "cutrace/core/error.h"
 #include "cutrace/trace/dispatch.h"
 #include "trace/backend.h"
-#include "trace/cpu/parallel.h"
+#include "cutrace/core/parallel.h"
 
 namespace cutrace {
 namespace {

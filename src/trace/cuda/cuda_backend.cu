@@ -2,11 +2,11 @@
 // device entry points, kernel timing with events.
 #include <algorithm>
 
-#include "build/cuda/gpu_bvh_builder.h"
+#include "builders/cuda/gpu_bvh_builder.h"
 #include "cutrace/accel/bvh_wavefront.h"
 #include "cutrace/trace/dispatch.h"
 #include "trace/backend.h"
-#include "trace/cuda/cuda_util.h"
+#include "core/cuda/cuda_util.h"
 #include "trace/cuda/launch.h"
 #include "trace/cuda/wavefront.h"
 

@@ -3,9 +3,9 @@
 // (lbvh_builder.cpp), one thread per element, giving the same nodes and primitive order.
 #include <vector>
 
-#include "build/bvh_builder.h"
-#include "cutrace/build/builder.h"
-#include "trace/cuda/cuda_util.h"
+#include "builders/bvh_builder.h"
+#include "cutrace/builders/builder.h"
+#include "core/cuda/cuda_util.h"
 
 namespace cutrace::cuda {
 

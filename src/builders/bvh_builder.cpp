@@ -2,7 +2,7 @@
 // Hierarchies"): at every node the centroids are binned along each axis into kBins bins and the
 // cheapest bin boundary by the surface area heuristic is taken. Subtrees of large nodes are built
 // on separate threads. The result is flattened into depth-first order with escape indices (bvh.h).
-#include "build/bvh_builder.h"
+#include "builders/bvh_builder.h"
 
 #include <algorithm>
 #include <atomic>

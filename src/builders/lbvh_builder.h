@@ -1,10 +1,10 @@
 #pragma once
 // Host builds of the binary BVH by the linear builders (lbvh.h, ploc.h). The GPU builder
-// (src/build/cuda/gpu_bvh_builder.cu) runs the same steps and returns the same arrays.
+// (src/builders/cuda/gpu_bvh_builder.cu) runs the same steps and returns the same arrays.
 #include <vector>
 
-#include "build/bvh_builder.h"
-#include "cutrace/build/lbvh.h"
+#include "builders/bvh_builder.h"
+#include "cutrace/builders/lbvh.h"
 
 namespace cutrace {
 

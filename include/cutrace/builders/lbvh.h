@@ -1,8 +1,8 @@
 #pragma once
 /// \file lbvh.h
 /// The per-element steps of the linear BVH builders (host and device): the CPU builder
-/// (src/build/lbvh_builder.cpp) runs them in loops over std::threads, the GPU builder
-/// (src/build/cuda/gpu_bvh_builder.cu) one thread per element, so both build the same tree node
+/// (src/builders/lbvh_builder.cpp) runs them in loops over std::threads, the GPU builder
+/// (src/builders/cuda/gpu_bvh_builder.cu) one thread per element, so both build the same tree node
 /// for node. The quality step on top of the sort, PLOC, is in ploc.h.
 ///
 /// The pipeline (every step is a pass over independent elements):

@@ -3,7 +3,7 @@
 #include <string>
 
 #include "cutrace/trace/tracer.h"
-#include "trace/cuda/cuda_util.h"
+#include "core/cuda/cuda_util.h"
 #include "trace/cuda/launch.h"
 
 namespace cutrace {

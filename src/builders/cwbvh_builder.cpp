@@ -14,12 +14,12 @@
 // never hit, so a child whose box is empty (all its primitives are such) gets no slot: quantizing
 // it would need an empty slot box, and its NaN centre would break the slot assignment. Its
 // primitives are kept, unreferenced by any node, after all the referenced ones.
-#include "build/cwbvh_builder.h"
+#include "builders/cwbvh_builder.h"
 
 #include <algorithm>
 #include <cmath>
 
-#include "build/bvh_builder.h"
+#include "builders/bvh_builder.h"
 #include "cutrace/core/error.h"
 
 namespace cutrace {

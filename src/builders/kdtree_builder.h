@@ -3,7 +3,7 @@
 #include <vector>
 
 #include "cutrace/accel/kdtree.h"
-#include "cutrace/build/builder.h"
+#include "cutrace/builders/builder.h"
 
 namespace cutrace {
 

@@ -2,7 +2,7 @@
 // the radix sort and the prefix sums. The order of steps is the host build's (lbvh_builder.cpp),
 // and every step computes the same values (no fma contraction, exact min/max, integer scans), so
 // the nodes are the host's node for node.
-#include "build/cuda/gpu_bvh_builder.h"
+#include "builders/cuda/gpu_bvh_builder.h"
 
 #include <cub/cub.cuh>
 
@@ -10,10 +10,10 @@
 #include <chrono>
 #include <cstdio>
 
-#include "build/cwbvh_builder.h"
-#include "build/lbvh_builder.h"
-#include "cutrace/build/lbvh.h"
-#include "cutrace/build/ploc.h"
+#include "builders/cwbvh_builder.h"
+#include "builders/lbvh_builder.h"
+#include "cutrace/builders/lbvh.h"
+#include "cutrace/builders/ploc.h"
 
 namespace cutrace::cuda {
 namespace {

@@ -1,14 +1,14 @@
 // Host LBVH and PLOC builds: the steps of lbvh.h and ploc.h in loops over std::threads, in the
 // same order of steps as the GPU builder, so both produce the same nodes.
-#include "build/lbvh_builder.h"
+#include "builders/lbvh_builder.h"
 
 #include <algorithm>
 #include <atomic>
 #include <utility>
 
-#include "cutrace/build/ploc.h"
+#include "cutrace/builders/ploc.h"
 #include "cutrace/core/error.h"
-#include "trace/cpu/parallel.h"
+#include "cutrace/core/parallel.h"
 
 namespace cutrace {
 namespace {

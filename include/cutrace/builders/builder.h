@@ -34,7 +34,7 @@ struct BuildOptions {
   /// Grids: cap on the cells of the uniform grid, the two-level grid's top grid and each of its
   /// sub-grids; 1 ≤ grid_max_cells ≤ 2^30 (1024³, the per-axis cap cubed), else cutrace::Error.
   /// Independently, a grid's resolution is lowered until its (cell, primitive) references fit
-  /// max(64·N, 2^20) (src/build/grid_builder.h, reference_budget), so scene-sized or coincident
+  /// max(64·N, 2^20) (src/builders/grid_builder.h, reference_budget), so scene-sized or coincident
   /// primitives cannot make references ≈ N × cells.
   uint32_t grid_max_cells = 1u << 24;
   uint32_t bvh_leaf_size = 4;      ///< BVH: primitives per leaf at which splitting may stop (≤ 15)

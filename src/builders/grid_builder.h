@@ -22,8 +22,8 @@
 #include <vector>
 
 #include "cutrace/accel/uniform_grid.h"
-#include "cutrace/build/builder.h"
-#include "trace/cpu/parallel.h"
+#include "cutrace/builders/builder.h"
+#include "cutrace/core/parallel.h"
 
 namespace cutrace {
 

@@ -4,7 +4,7 @@
 #include <vector>
 
 #include "cutrace/accel/bvh.h"
-#include "cutrace/build/builder.h"
+#include "cutrace/builders/builder.h"
 
 namespace cutrace {
 

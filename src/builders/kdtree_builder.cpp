@@ -11,7 +11,7 @@
 // Planar primitives lying on the chosen plane go to the side with the lower cost (the paper's
 // p_side). Candidate planes lie strictly inside the node, so every split shrinks both children and
 // a cut never produces a zero-width side. Subtrees of large nodes are built on separate threads.
-#include "build/kdtree_builder.h"
+#include "builders/kdtree_builder.h"
 
 #include <algorithm>
 #include <atomic>

@@ -9,7 +9,7 @@
 #include <cstdio>
 #include <string>
 
-#include "build/grid_builder.h"
+#include "builders/grid_builder.h"
 #include "cutrace/core/error.h"
 
 namespace cutrace {

@@ -3,8 +3,8 @@
 #include <vector>
 
 #include "cutrace/accel/cwbvh.h"
-#include "build/bvh_builder.h"
-#include "cutrace/build/builder.h"
+#include "builders/bvh_builder.h"
+#include "cutrace/builders/builder.h"
 
 namespace cutrace {
 

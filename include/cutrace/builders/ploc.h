@@ -17,7 +17,7 @@
 
 #include <cstdint>
 
-#include "cutrace/build/lbvh.h"
+#include "cutrace/builders/lbvh.h"
 
 namespace cutrace {
 

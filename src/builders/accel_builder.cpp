@@ -1,13 +1,13 @@
 // build_accel: the one entry point that builds any structure from primitives in id order.
 #include <chrono>
 
-#include "build/bvh_builder.h"
-#include "build/cwbvh_builder.h"
-#include "build/grid_builder.h"
-#include "build/kdtree_builder.h"
+#include "builders/bvh_builder.h"
+#include "builders/cwbvh_builder.h"
+#include "builders/grid_builder.h"
+#include "builders/kdtree_builder.h"
 #include "cutrace/accel/brute_force.h"
-#include "cutrace/build/builder.h"
-#include "cutrace/build/lbvh.h"
+#include "cutrace/builders/builder.h"
+#include "cutrace/builders/lbvh.h"
 #include "cutrace/core/error.h"
 
 namespace cutrace {

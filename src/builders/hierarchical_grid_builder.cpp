@@ -13,7 +13,7 @@
 #include <cstdio>
 #include <string>
 
-#include "build/grid_builder.h"
+#include "builders/grid_builder.h"
 #include "cutrace/accel/hierarchical_grid.h"
 #include "cutrace/core/bits.h"
 #include "cutrace/core/error.h"
