@@ -335,6 +335,57 @@ def analyses_section(recs):
     return lines
 
 
+# ---- round two (issue 11): cutrace against the GPU peers, goal 2× the best peer ----------------
+
+PEERS_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers", "gpu_peers_h100.json")
+ROUND_TWO_START = "2026-12-18"  # records dated before it are round one's
+
+
+def round_two_section(recs):
+    if not os.path.exists(PEERS_FILE):
+        return []
+    with open(PEERS_FILE) as f:
+        peers = json.load(f)
+    lines = []
+    for card in ("H100", "H200"):
+        cuda = [r for r in recs if r["device"] == "cuda" and card in r["card"] and r.get("mrays_per_s")
+                and (r["width"], r["height"]) == (1920, 1080) and r["validation"] == "ok" and not is_peer(r)]
+        if not cuda:
+            continue
+        rows = []
+        for scene in ("conference", "sponza", "dragon"):
+            for kind in KINDS:
+                cand = [r for r in cuda if r["scene"] == scene and r["ray_kind"] == kind]
+                new = [r for r in cand if r.get("date", "") >= ROUND_TWO_START]
+                old = [r for r in cand if r.get("date", "") < ROUND_TWO_START]
+                best_new = max(new, key=lambda r: r["mrays_per_s"]) if new else None
+                best_old = max(old, key=lambda r: r["mrays_per_s"]) if old else None
+                pk = peers["peers"].get(scene, {}).get(kind)
+                if pk:
+                    peer_name, peer_rate = max(pk.items(), key=lambda kv: kv[1])
+                    goal, basis = 2 * peer_rate, f"2× {peer_name} {fmt(peer_rate, 0)}"
+                elif best_old:
+                    goal, basis = 2 * best_old["mrays_per_s"], f"2× round one {rate_str(best_old['mrays_per_s'])}"
+                else:
+                    goal, basis = None, "round one not measured"
+                if not best_new:
+                    rows.append([scene, kind, basis, "—", "—", "not measured", "—", "—"])
+                    continue
+                rate = best_new["mrays_per_s"]
+                vs_peer = f"{rate / peer_rate:.2f}×" if pk else "—"
+                verdict = "—" if goal is None else ("met" if rate >= goal else f"missed by {100 * (1 - rate / goal):.0f}%")
+                order = best_new.get("ray_order", "rows")
+                rows.append([scene, kind, basis, rate_str(rate), variant_label(best_new) + (" · tiles" if order == "tiles" else ""),
+                             vs_peer, verdict, best_new["commit"]])
+        lines += [f"## Round two on the {card}: cutrace against the fastest GPU peer (goal: 2×)", "",
+                  "Best validated record of this round per view and kind; peers as measured on the H100 and given in",
+                  "issue 11 (`bench/peers/gpu_peers_h100.json`; OptiX 9.0 software traversal, cuBQL SAH, Warp). AO",
+                  "and diffuse have no peer figures: their goal is 2× round one's best record."
+                  + (" The peer figures are H100 figures: an H200 ratio compares across cards." if card == "H200" else ""), ""]
+        lines += [table(rows, ["scene", "rays", "goal", "best Mrays/s", "structure · variant", "vs best peer", "goal", "commit"]), ""]
+    return lines
+
+
 # ---- plots ----------------------------------------------------------------------------------
 
 def save(fig, path, tight=True):
@@ -519,6 +570,7 @@ def main():
         lines += ["## Plots", ""]
         for title, rel in plots:
             lines += [f"**{title}**", "", f"![{title}]({rel})", ""]
+    lines += round_two_section(recs)
     lines += analyses_section(recs)
     lines += peer_section(recs)
     lines += device_tables(recs)

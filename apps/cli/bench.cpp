@@ -154,6 +154,12 @@ int run_bench(const BenchOptions& o) {
         variants.push_back({a, BruteMapping::RayPerThread, b, k});
       }
   }
+  std::vector<bool> tile_orders;  // per order asked: trace primary rays in 8×4 tiles
+  for (const auto& r : split_list(o.ray_orders)) {
+    if (r != "tiles" && r != "rows") throw Error("--ray-order: unknown order '" + r + "' (choose tiles, rows)");
+    tile_orders.push_back(r == "tiles");
+  }
+  if (tile_orders.empty()) tile_orders.push_back(true);
   const TriangleAlgo algo = parse_triangle_algo(o.triangle);
   if (o.runs < 1) throw Error("--runs must be at least 1");
   const std::string card = device == DeviceKind::Cuda ? cuda_device_description() : cpu_description(o.threads);
@@ -202,7 +208,12 @@ int run_bench(const BenchOptions& o) {
       Tracer tracer(scene, opt);
       const double setup_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_build).count();
       const double build_ms = tracer.build_stats().build_ms;  // GPU builds: the build kernels (CUDA events)
-      for (RayKind kind : kinds) {
+      for (RayKind kind : kinds)
+      for (size_t oi = 0; oi < tile_orders.size(); ++oi) {
+        // secondary rays keep only pixels whose primary ray hit: not an image, always in rows
+        const bool tiled = kind == RayKind::Primary && tile_orders[oi];
+        if (kind != RayKind::Primary && oi > 0) break;
+        tracer.set_image_width(0);
         if (kind != RayKind::Primary && primary_hits.empty()) {
           primary_hits.resize(primary.size());
           tracer.closest_hit(primary.data(), primary.size(), primary_hits.data());
@@ -216,6 +227,7 @@ int run_bench(const BenchOptions& o) {
         const std::vector<Ray>& rays = made->second.first;
         const std::string& digest = made->second.second;
         const bool any = ray_kind_is_any_hit(kind);
+        tracer.set_image_width(tiled ? o.width : 0);
         std::vector<Hit> hits(any ? 0 : rays.size());
         std::vector<uint8_t> occ(any ? rays.size() : 0);
         auto once = [&] {
@@ -257,6 +269,7 @@ int run_bench(const BenchOptions& o) {
         rec["variant"] = device == DeviceKind::Cpu ? "cpu-threads" : (accel == AccelKind::Brute ? to_string(mapping) : to_string(kernel));
         rec["kernel_variant"] = accel == AccelKind::Brute ? to_string(mapping) : to_string(kernel);
         rec["triangle_test"] = to_string(opt.triangle);
+        rec["ray_order"] = tiled ? "tiles" : "rows";
         rec["device"] = to_string(device);
         rec["card"] = card;
         rec["width"] = o.width;
@@ -314,7 +327,7 @@ int run_bench(const BenchOptions& o) {
         const std::string accel_name =
             std::string(to_string(accel)) + (builder == BvhBuilder::Sah ? "" : std::string("/") + to_string(builder));
         std::printf("%-10s %-8s %-18s %-17s %-6s %9zu rays %10.2f ms %10s Mrays/s %7.1f nodes %8.1f prims  build %9.2f ms  %s (%zu/%zu)\n",
-                    view.name.c_str(), kind_name(kind), accel_name.c_str(), rec["kernel_variant"].get<std::string>().c_str(), to_string(device),
+                    view.name.c_str(), kind_name(kind), accel_name.c_str(), (rec["kernel_variant"].get<std::string>() + (tiled ? "+tiles" : "")).c_str(), to_string(device),
                     rays.size(), med,
                     bad ? "-" : std::to_string(rays.size() / (med * 1e3)).c_str(), st_nodes, st_prims, build_ms,
                     bad ? "FAILED" : "ok", checked - bad, checked);

@@ -14,6 +14,9 @@ struct BenchOptions {
   std::string builders = "sah";                 ///< comma-separated BVH builders (bvh, bvh-stackless, cwbvh)
   std::string variants = "ray-per-thread,shared-triangles,ray-per-block";  ///< brute-force GPU mappings
   std::string kernels = "megakernel";  ///< kernel organisations of the structures (TraceKernel)
+  /// comma-separated orders primary rays are traced in: `tiles` (an 8×4 pixel tile per warp,
+  /// TraceOptions::image_width) or `rows` (ray i on thread i); other kinds are not images: rows
+  std::string ray_orders = "tiles";
   std::string device = "cuda";
   std::string triangle = "watertight";
   uint32_t width = 1920, height = 1080;

@@ -378,6 +378,8 @@ int main(int argc, char** argv) {
   bench_cmd->add_option("--variant", bo.variants, "Comma-separated brute-force GPU thread mappings")->capture_default_str();
   bench_cmd->add_option("--kernel", bo.kernels, "Comma-separated kernel organisations of the structures: megakernel, persistent, wavefront (bvh only)")
       ->capture_default_str();
+  bench_cmd->add_option("--ray-order", bo.ray_orders, "Comma-separated orders primary rays are traced in on the GPU: tiles (8x4 pixels per warp), rows")
+      ->capture_default_str();
   bench_cmd->add_option("--device", bo.device, "cuda or cpu")->capture_default_str();
   bench_cmd->add_option("--triangle", bo.triangle, "ray-triangle test")->capture_default_str();
   bench_cmd->add_option("--width", bo.width, "Image width")->capture_default_str();

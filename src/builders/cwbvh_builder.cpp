@@ -144,6 +144,17 @@ struct Converter {
     }
   }
 
+  /// Sign of the exact real p + q·scale − x (−1, 0, 1): q·scale is exact in double, and the sum's
+  /// rounding error is recovered by Knuth's two-sum, so the comparison is exact.
+  static int exact_plane_cmp(float p, float scale, int q, float x) {
+    const double a = double(p), b = double(q) * double(scale);
+    const double sum = a + b;
+    const double bb = sum - a;
+    const double err = (a - (sum - bb)) + (b - bb);
+    if (sum != double(x)) return sum > double(x) ? 1 : -1;
+    return err > 0.0 ? 1 : (err < 0.0 ? -1 : 0);
+  }
+
   /// Grid origin and exponents of `node` so that 255 steps reach the box's high corner.
   static void set_grid(CwbvhNode& node, const Aabb& box) {
     node.p = box.lo;
@@ -151,7 +162,9 @@ struct Converter {
       const double ext = double(box.hi[a]) - double(box.lo[a]);
       int e = ext > 0.0 ? int(std::ceil(std::log2(ext / 255.0))) : -126;
       e = std::min(127, std::max(-126, e));
-      while (e < 127 && cwbvh_plane(box.lo[a], cwbvh_scale(uint8_t(e + 127)), 255) < box.hi[a]) ++e;
+      while (e < 127 && (cwbvh_plane(box.lo[a], cwbvh_scale(uint8_t(e + 127)), 255) < box.hi[a] ||
+                         exact_plane_cmp(box.lo[a], cwbvh_scale(uint8_t(e + 127)), 255, box.hi[a]) < 0))
+        ++e;
       node.e[a] = uint8_t(e + 127);
     }
   }
@@ -167,8 +180,10 @@ struct Converter {
       int hi = int(std::ceil((double(b.hi[a]) - p) / scale));
       lo = std::min(255, std::max(0, lo));
       hi = std::min(255, std::max(0, hi));
-      while (lo > 0 && cwbvh_plane(p, scale, uint8_t(lo)) > b.lo[a]) --lo;
-      while (hi < 255 && cwbvh_plane(p, scale, uint8_t(hi)) < b.hi[a]) ++hi;
+      // both the float dequantization (the exact path of traversal) and the exact planes (its
+      // FMA form, CwbvhNodeRay) must enclose the box
+      while (lo > 0 && (cwbvh_plane(p, scale, uint8_t(lo)) > b.lo[a] || exact_plane_cmp(p, scale, lo, b.lo[a]) > 0)) --lo;
+      while (hi < 255 && (cwbvh_plane(p, scale, uint8_t(hi)) < b.hi[a] || exact_plane_cmp(p, scale, hi, b.hi[a]) < 0)) ++hi;
       qlo[a][s] = uint8_t(lo);
       qhi[a][s] = uint8_t(hi);
     }

@@ -21,6 +21,8 @@ class Backend {
   virtual size_t accel_bytes() const = 0;
   virtual const AccelBuildStats& build_stats() const = 0;
   virtual KernelInfo kernel_info(bool any_hit) const = 0;
+  /// TraceOptions::image_width for the next queries (the CPU backend ignores it).
+  virtual void set_image_width(uint32_t width) = 0;
 };
 
 std::unique_ptr<Backend> make_cpu_backend(BuiltAccel built, const TraceOptions& opt);

@@ -114,5 +114,9 @@ void Tracer::any_hit_device(const Ray* d_rays, size_t n, uint8_t* d_occ, void* s
 size_t Tracer::accel_bytes() const { return backend_->accel_bytes(); }
 const AccelBuildStats& Tracer::build_stats() const { return backend_->build_stats(); }
 KernelInfo Tracer::kernel_info(bool any_hit) const { return backend_->kernel_info(any_hit); }
+void Tracer::set_image_width(uint32_t width) {
+  opt_.image_width = width;
+  backend_->set_image_width(width);
+}
 
 }  // namespace cutrace

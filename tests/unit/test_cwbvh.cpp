@@ -107,6 +107,14 @@ struct Checker {
       }
       const Aabb q = cwbvh_child_box(n, cwbvh_scales(n), s);
       EXPECT_TRUE(contains(q, exact)) << "node " << w << " slot " << s;
+      if (!exact.empty()) {  // the exact planes p + q·s too (the FMA form of traversal relies on them)
+        const uint8_t qlo[3] = {n.q_lo_x[s], n.q_lo_y[s], n.q_lo_z[s]}, qhi[3] = {n.q_hi_x[s], n.q_hi_y[s], n.q_hi_z[s]};
+        for (int a = 0; a < 3; ++a) {
+          const long double st = cwbvh_scale(n.e[a]);
+          EXPECT_LE((long double)n.p[a] + qlo[a] * st, (long double)exact.lo[a]) << "node " << w << " slot " << s << " axis " << a;
+          EXPECT_GE((long double)n.p[a] + qhi[a] * st, (long double)exact.hi[a]) << "node " << w << " slot " << s << " axis " << a;
+        }
+      }
       ++children;
       const Vec3f ext = exact.extent();
       for (int a = 0; a < 3; ++a) {  // within one grid step of the exact box on each side
@@ -409,4 +417,80 @@ TEST(CwbvhOracle, SurfaceSpawnedSecondaryRaysMatchBruteForceForEveryStructure) {
       }
     }
   }
+}
+
+// The FMA form of the child box test (CwbvhNodeRay) accepts every child whose exact box (planes
+// p + q·s in real arithmetic) the ray's exact line overlaps within [tmin, tmax], on random nodes
+// and rays from near and far, and rejects nearly all that it clearly misses (a test that can fail
+// both ways). The reference is the slab test in double on the same float ray.
+TEST(Cwbvh, FmaFormBoxTestIsConservative) {
+  Pcg32 rng(1234);
+  auto uni = [&](float a, float b) { return a + (b - a) * rng.next_float(); };
+  size_t accepted_exact = 0, missed = 0, rejected_far = 0, far_total = 0;
+  for (int trial = 0; trial < 20000; ++trial) {
+    CwbvhNode n{};
+    const float scale_exp = uni(-12.f, 6.f);
+    for (int a = 0; a < 3; ++a) {
+      n.p[a] = uni(-100.f, 100.f) * std::exp2(scale_exp + 6.f);
+      n.e[a] = uint8_t(127 + int(std::floor(scale_exp)) + int(rng.next_u32() % 3));
+    }
+    for (uint32_t i = 0; i < kCwbvhWidth; ++i) {
+      n.meta[i] = 1;
+      uint8_t* qlo[3] = {n.q_lo_x, n.q_lo_y, n.q_lo_z};
+      uint8_t* qhi[3] = {n.q_hi_x, n.q_hi_y, n.q_hi_z};
+      for (int a = 0; a < 3; ++a) {
+        const uint32_t x = rng.next_u32() % 256, y = rng.next_u32() % 256;
+        qlo[a][i] = uint8_t(std::min(x, y));
+        qhi[a][i] = uint8_t(std::max(x, y));
+      }
+    }
+    const Vec3f s = cwbvh_scales(n);
+    const double ext = 255.0 * std::exp2(double(scale_exp));
+    Vec3f centre = n.p + Vec3f(float(ext / 2), float(ext / 2), float(ext / 2));
+    const float dist = float(ext) * std::exp2(uni(-3.f, 12.f));  // origins inside the node to 4096 node sizes away
+    Ray ray;
+    ray.org = centre + normalize(Vec3f(uni(-1, 1), uni(-1, 1), uni(-1, 1))) * dist;
+    ray.dir = normalize(centre + Vec3f(uni(-1, 1), uni(-1, 1), uni(-1, 1)) * float(ext) - ray.org);
+    if (trial % 7 == 0) ray.dir.x *= 1e-6f;  // nearly axis-parallel rays
+    ray.tmin = trial % 3 == 0 ? uni(0.f, dist) : 0.f;
+    ray.tmax = trial % 5 == 0 ? uni(dist * 0.5f, dist * 2.f) : INFINITY;
+    const BoxRay br(ray);
+    CwbvhNodeRay nr;
+    if (!nr.setup(n, s, br)) continue;
+    for (uint32_t i = 0; i < kCwbvhWidth; ++i) {
+      const uint8_t lo[3] = {n.q_lo_x[i], n.q_lo_y[i], n.q_lo_z[i]}, hi[3] = {n.q_hi_x[i], n.q_hi_y[i], n.q_hi_z[i]};
+      double t0 = ray.tmin, t1 = ray.tmax;
+      for (int a = 0; a < 3; ++a) {
+        const double pl = double(n.p[a]) + lo[a] * double(s[a]), ph = double(n.p[a]) + hi[a] * double(s[a]);
+        const double ta = (pl - ray.org[a]) / double(ray.dir[a]), tb = (ph - ray.org[a]) / double(ray.dir[a]);
+        t0 = std::max(t0, std::min(ta, tb));
+        t1 = std::min(t1, std::max(ta, tb));
+      }
+      const bool fast = nr.hit(i, ray.tmin, ray.tmax);
+      if (t0 <= t1) {
+        ++accepted_exact;
+        if (!fast) ++missed;
+      } else if (t0 > t1 + 1e-3 * (std::fabs(t1) + ext)) {
+        ++far_total;
+        if (!fast) ++rejected_far;
+      }
+    }
+  }
+  EXPECT_GT(accepted_exact, 10000u);
+  EXPECT_EQ(missed, 0u) << "children the exact test accepts but the FMA form rejects";
+  EXPECT_GT(far_total, 10000u);
+  EXPECT_EQ(rejected_far, far_total) << "children clearly missed that the FMA form accepts";
+}
+
+// Nodes whose terms are not finite (zero direction components) fall back to the exact path.
+TEST(Cwbvh, FmaFormDeclinesNonFiniteTerms) {
+  CwbvhNode n{};
+  n.e[0] = n.e[1] = n.e[2] = 127;
+  Ray ray;
+  ray.org = Vec3f(0.5f, 0.5f, -1.f);
+  ray.dir = Vec3f(0.f, 0.f, 1.f);
+  CwbvhNodeRay nr;
+  EXPECT_FALSE(nr.setup(n, cwbvh_scales(n), BoxRay(ray)));
+  ray.dir = Vec3f(0.1f, 0.2f, 1.f);
+  EXPECT_TRUE(nr.setup(n, cwbvh_scales(n), BoxRay(ray)));
 }

@@ -100,6 +100,89 @@ CT_HDI uint32_t cwbvh_octant(Vec3f dir) {
   return (dir.x < 0.f ? 1u : 0u) | (dir.y < 0.f ? 2u : 0u) | (dir.z < 0.f ? 4u : 0u);
 }
 
+/// A quantized plane as a float: exact (q < 2^24). On the device one byte permute builds the bits
+/// of 2^23 + q (0x4B0000qq), then one subtraction; on the host a conversion.
+CT_HDI float cwbvh_byte(uint64_t word, uint32_t i) {
+#if CT_DEVICE_CODE
+  const uint32_t half = i < 4 ? uint32_t(word) : uint32_t(word >> 32);
+  return __uint_as_float(__byte_perm(half, 0x4B00u, 0x5440u | (i & 3u))) - 8388608.f;
+#else
+  return float(uint32_t(word >> (8u * i)) & 0xffu);
+#endif
+}
+
+/// a·b + c: one fused multiply-add on the device, two roundings on the host; the pads of
+/// CwbvhNodeRay cover either.
+CT_HDI float cwbvh_madd(float a, float b, float c) {
+#if CT_DEVICE_CODE
+  return fmaf(a, b, c);
+#else
+  return a * b + c;
+#endif
+}
+
+/// The per-node part of the child box tests in the FMA form the paper uses (§3.3): the distance to
+/// plane p + q·s along axis a is q·(s·inv) + (p − o)·inv, so each of a child's six planes costs one
+/// multiply-add (and a byte permute), instead of dequantizing the plane and then subtracting and
+/// multiplying. The two terms are rounded, so each distance carries an error of a few ulps of
+/// 255·|s·inv| + |(p − o)·inv| (the node's own extent and distance in t, not the ray's): near
+/// distances are lowered and far ones raised by 2^-20 of that (16 unit roundoffs, over twice the
+/// error bound of the five roundings involved), so the test only ever accepts more than the exact
+/// boxes. The builder quantizes so the exact planes p + q·s enclose each child (as well as their
+/// float dequantization, which the exact path below uses). Rays with a zero or denormal direction
+/// component (inv not finite) and nodes whose terms overflow take the exact path instead.
+struct CwbvhNodeRay {
+  Vec3f scale_inv;                    ///< s·inv per axis
+  Vec3f near_off, far_off;            ///< (p − o)·inv ∓ pad
+  uint64_t near_x, near_y, near_z;    ///< the eight near-plane bytes per axis (lo or hi by ray sign)
+  uint64_t far_x, far_y, far_z;
+
+  /// False when the fast form cannot be used for this node (non-finite terms).
+  CT_HDI bool setup(const CwbvhNode& n, Vec3f scale, const BoxRay& r) {
+    uint64_t lo[3], hi[3];
+    std::memcpy(&lo[0], n.q_lo_x, 8); std::memcpy(&lo[1], n.q_lo_y, 8); std::memcpy(&lo[2], n.q_lo_z, 8);
+    std::memcpy(&hi[0], n.q_hi_x, 8); std::memcpy(&hi[1], n.q_hi_y, 8); std::memcpy(&hi[2], n.q_hi_z, 8);
+    bool ok = true;
+    float si[3], no[3], fo[3];
+    uint64_t nq[3], fq[3];
+#if defined(__CUDACC__)
+#pragma unroll
+#endif
+    for (int a = 0; a < 3; ++a) {
+      const float inv = r.inv[a];
+      const float A = scale[a] * inv;
+      const float B = (n.p[a] - r.org[a]) * inv;
+      const float pad = (255.f * fabsf(A) + fabsf(B)) * 9.5367431640625e-07f;  // 2^-20
+      ok = ok && pad <= 1e30f;  // false for inf and NaN; below it every distance stays finite
+      si[a] = A;
+      no[a] = B - pad;
+      fo[a] = B + pad;
+      const bool neg = inv < 0.f;
+      nq[a] = neg ? hi[a] : lo[a];
+      fq[a] = neg ? lo[a] : hi[a];
+    }
+    scale_inv = Vec3f(si[0], si[1], si[2]);
+    near_off = Vec3f(no[0], no[1], no[2]);
+    far_off = Vec3f(fo[0], fo[1], fo[2]);
+    near_x = nq[0]; near_y = nq[1]; near_z = nq[2];
+    far_x = fq[0]; far_y = fq[1]; far_z = fq[2];
+    return ok;
+  }
+
+  /// Whether child slot i's box overlaps [tmin, tmax] along the ray (conservatively).
+  CT_HDI bool hit(uint32_t i, float tmin, float tmax) const {
+    const float nx = cwbvh_madd(cwbvh_byte(near_x, i), scale_inv.x, near_off.x);
+    const float ny = cwbvh_madd(cwbvh_byte(near_y, i), scale_inv.y, near_off.y);
+    const float nz = cwbvh_madd(cwbvh_byte(near_z, i), scale_inv.z, near_off.z);
+    const float fx = cwbvh_madd(cwbvh_byte(far_x, i), scale_inv.x, far_off.x);
+    const float fy = cwbvh_madd(cwbvh_byte(far_y, i), scale_inv.y, far_off.y);
+    const float fz = cwbvh_madd(cwbvh_byte(far_z, i), scale_inv.z, far_off.z);
+    const float t0 = fmaxf(fmaxf(nx, ny), fmaxf(nz, tmin));
+    const float t1 = fminf(fminf(fx, fy), fminf(fz, tmax));
+    return t0 <= t1;
+  }
+};
+
 struct CwbvhView {
   const CwbvhNode* nodes = nullptr;  ///< root first (host or device memory, see accel.h)
   uint32_t num_nodes = 0;
@@ -139,14 +222,25 @@ struct Cwbvh {
       const CwbvhNode n = v.nodes[index];
       leaf.count_node();
 
-      // test the eight child boxes
+      // test the eight child boxes: the FMA form where it applies, else the exact dequantized boxes
       uint32_t inner_hits = 0, prim_hits = 0;
       const Vec3f scale = cwbvh_scales(n);
+      CwbvhNodeRay nr;
+      const bool fast = nr.setup(n, scale, br);
+#if defined(__CUDACC__)
+#pragma unroll
+#endif
       for (uint32_t i = 0; i < kCwbvhWidth; ++i) {
         const uint32_t meta = n.meta[i];
         if (meta == 0) continue;
-        float t0, t1;
-        if (!intersect_box(cwbvh_child_box(n, scale, i), br, ray.tmin, hit.t, &t0, &t1)) continue;
+        bool h;
+        if (fast) {
+          h = nr.hit(i, ray.tmin, hit.t);
+        } else {
+          float t0, t1;
+          h = intersect_box(cwbvh_child_box(n, scale, i), br, ray.tmin, hit.t, &t0, &t1);
+        }
+        if (!h) continue;
         if ((n.imask >> i) & 1u) inner_hits |= 1u << (i ^ oct);
         else prim_hits |= (meta >> 5) << (meta & 31u);
       }

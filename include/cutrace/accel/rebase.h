@@ -37,23 +37,9 @@ struct RebaseFrame {
   CT_HDI static RebaseFrame around(const Aabb& b) { return RebaseFrame{b, b.empty() ? 0.f : length(b.extent())}; }
 };
 
-/// Re-bases `ray` (valid) when the entry of its line into f.box is more than one box diagonal
-/// ahead of its origin: the origin moves to half a diagonal before the entry (in front of every box
-/// the traversal tests, so box distances stay positive, as the conservative slab test needs). A
-/// ray whose tmax ends before that point is moved too; its interval is then empty: a miss.
-/// Returns the shift s to add to its hit distances (0 when the ray is left as given).
-///
-/// The shift depends on the origin and direction only, not on [tmin, tmax], so queries that walk
-/// along a ray by raising tmin (counting, all hits) see the same re-based ray every time; and the
-/// interval maps to the smallest float ≥ tmin − s and the largest ≤ tmax − s, so a re-based
-/// distance t' is inside it exactly when t' + s is inside [tmin, tmax]: a hit at t is never found
-/// again by a query whose tmin is the next float after t, and none in the interval is lost.
-CT_HDI float rebase_ray(const RebaseFrame& f, Ray& ray) {
-  const BoxRay br(ray);
-  float t0, t1;
-  if (!intersect_box(f.box, br, 0.f, INFINITY, &t0, &t1)) return 0.f;
-  const float len = sqrtf(dot(ray.dir, ray.dir));
-  if (!(t0 * len > f.reach)) return 0.f;
+/// The rare part of rebase_ray, out of line: on the GPU its double arithmetic would otherwise
+/// raise the register count of every trace kernel for rays that almost never need it.
+CT_HD CT_NOINLINE inline float rebase_far_ray(const RebaseFrame& f, Ray& ray, float len) {
   // The entry again, in double: the float one is off by ~ε × the distance, which for a ray 10^7
   // box sizes away is more than the box. Axes the ray does not move along passed the float test.
   double entry = 0.0;
@@ -73,6 +59,26 @@ CT_HDI float rebase_ray(const RebaseFrame& f, Ray& ray) {
   ray.tmin = fmaxf(float_at_or_above(double(ray.tmin) - s), 0.f);
   ray.tmax = float_at_or_below(double(ray.tmax) - s);
   return shift;
+}
+
+/// Re-bases `ray` (valid) when the entry of its line into f.box is more than one box diagonal
+/// ahead of its origin: the origin moves to half a diagonal before the entry (in front of every box
+/// the traversal tests, so box distances stay positive, as the conservative slab test needs). A
+/// ray whose tmax ends before that point is moved too; its interval is then empty: a miss.
+/// Returns the shift s to add to its hit distances (0 when the ray is left as given).
+///
+/// The shift depends on the origin and direction only, not on [tmin, tmax], so queries that walk
+/// along a ray by raising tmin (counting, all hits) see the same re-based ray every time; and the
+/// interval maps to the smallest float ≥ tmin − s and the largest ≤ tmax − s, so a re-based
+/// distance t' is inside it exactly when t' + s is inside [tmin, tmax]: a hit at t is never found
+/// again by a query whose tmin is the next float after t, and none in the interval is lost.
+CT_HDI float rebase_ray(const RebaseFrame& f, Ray& ray) {
+  const BoxRay br(ray);
+  float t0, t1;
+  if (!intersect_box(f.box, br, 0.f, INFINITY, &t0, &t1)) return 0.f;
+  const float len = sqrtf(dot(ray.dir, ray.dir));
+  if (!(t0 * len > f.reach)) return 0.f;
+  return rebase_far_ray(f, ray, len);
 }
 
 /// `given` re-based as by rebase_ray when it is valid (as given otherwise), its shift in `*shift`:

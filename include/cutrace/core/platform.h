@@ -8,9 +8,11 @@
 #if defined(__CUDACC__)
 #define CT_HD __host__ __device__
 #define CT_INLINE __forceinline__
+#define CT_NOINLINE __noinline__
 #else
 #define CT_HD
 #define CT_INLINE inline
+#define CT_NOINLINE __attribute__((noinline))
 #endif
 
 /// CT_HDI: an inline function callable on host and device.

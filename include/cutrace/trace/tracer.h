@@ -52,6 +52,10 @@ struct TraceOptions {
   BruteMapping mapping = BruteMapping::RayPerThread;
   TraceKernel kernel = TraceKernel::Megakernel;  ///< kernel organisation (not brute force)
   uint32_t threads = 0;  ///< CPU worker threads; 0 = all hardware threads
+  /// Nonzero: batches whose size is a multiple of it are images of rays in row-major order of this
+  /// width (camera rays), traced on the GPU one 8×4 pixel tile per warp (trace/tile_order.h). Only
+  /// the order threads take rays in changes, never the results.
+  uint32_t image_width = 0;
 };
 
 const char* to_string(DeviceKind d);
@@ -123,6 +127,8 @@ class Tracer {
                       TraversalStats* d_stats = nullptr);
 
   const TraceOptions& options() const { return opt_; }
+  /// Sets TraceOptions::image_width for the next queries (0: rays in the order given).
+  void set_image_width(uint32_t width);
   const TraceTiming& last_timing() const { return timing_; }
   /// Bytes of acceleration data on the backend's device (structure + primitive records).
   size_t accel_bytes() const;

@@ -57,6 +57,7 @@ class CpuBackend final : public Backend {
   size_t accel_bytes() const override { return built_.blob.size_bytes() + built_.prims.size() * sizeof(PackedPrim); }
   const AccelBuildStats& build_stats() const override { return built_.stats; }
   KernelInfo kernel_info(bool) const override { return KernelInfo{}; }
+  void set_image_width(uint32_t) override {}  // CPU workers take contiguous chunks either way
 
  private:
   /// The wavefront organisation on the host: the traversal stage over every active ray, then the

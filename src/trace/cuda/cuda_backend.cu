@@ -54,7 +54,8 @@ class CudaBackend final : public Backend {
     if (n > 0xFFFFFFFFull) throw Error("at most 2^32-1 rays per call");
     const cudaStream_t s = static_cast<cudaStream_t>(stream);
     const cuda::LaunchArgs args{prims_.get(), uint32_t(built_.prims.size()), d_rays, uint32_t(n),
-                                any_hit ? nullptr : d_hits, any_hit ? d_occ : nullptr, d_stats, s, opt_.kernel, counter_.get(), built_.rebase};
+                                any_hit ? nullptr : d_hits, any_hit ? d_occ : nullptr, d_stats, s, opt_.kernel, counter_.get(), built_.rebase,
+                                opt_.image_width};
     cuda::EventTimer timer;
     timer.start(s);
     launch(args, nullptr);
@@ -71,6 +72,7 @@ class CudaBackend final : public Backend {
     return info;
   }
 
+  void set_image_width(uint32_t width) override { opt_.image_width = width; }
   size_t accel_bytes() const override { return blob_.bytes() + prims_.bytes(); }
   const AccelBuildStats& build_stats() const override { return built_.stats; }
 
@@ -79,7 +81,7 @@ class CudaBackend final : public Backend {
     int sms = 0;
     cuda::check(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, 0), "cudaDeviceGetAttribute");
     persistent_blocks_ = uint32_t(sms) * 16u;
-    counter_.allocate(1, "ray fetch counter");
+    counter_.allocate(2, "ray fetch counter");  // one 64-bit word
   }
 
   /// Launches the query's kernel, or with `info` describes it.

@@ -18,8 +18,9 @@ struct LaunchArgs {
   TraversalStats* stats;  ///< per-ray counters, or null
   cudaStream_t stream;
   TraceKernel kernel = TraceKernel::Megakernel;  ///< kernel organisation (statistics: always megakernel)
-  uint32_t* counter = nullptr;                   ///< persistent kernels: one device word (the ray fetch counter)
+  uint32_t* counter = nullptr;                   ///< persistent kernels: two device words, the 64-bit ray fetch counter
   RebaseFrame rebase;                            ///< far origins are re-based against this box (accel/rebase.h)
+  uint32_t image_width = 0;                      ///< TraceOptions::image_width: 8×4 tiles per warp (trace/tile_order.h)
 };
 
 /// Blocks of `block` threads that fill the GPU once with `kernel` (SMs × resident blocks per SM).

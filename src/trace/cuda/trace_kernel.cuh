@@ -4,6 +4,7 @@
 // Laine 2009); and the launcher that picks the organisation and the any-hit / statistics
 // instantiation.
 #include "cutrace/accel/leaf.h"
+#include "cutrace/trace/tile_order.h"
 #include "core/cuda/cuda_util.h"
 #include "trace/cuda/launch.h"
 
@@ -13,10 +14,10 @@ constexpr int kTraceBlock = 128;
 
 template <class Accel, TriangleAlgo A, bool AnyHit, bool Stats>
 __global__ void __launch_bounds__(kTraceBlock) trace_kernel(typename Accel::View view, const PackedPrim* prims, RebaseFrame rebase,
-                                                             const Ray* rays, uint32_t n, Hit* hits, uint8_t* occ,
-                                                             TraversalStats* stats) {
-  const uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
-  if (i >= n) return;
+                                                             const Ray* rays, uint32_t n, uint32_t image_width, Hit* hits,
+                                                             uint8_t* occ, TraversalStats* stats) {
+  uint32_t i;
+  if (!tile_order_ray(uint64_t(blockIdx.x) * blockDim.x + threadIdx.x, n, image_width, &i)) return;
   const Hit h = trace_ray<Accel, A, AnyHit, Stats>(view, prims, rebase, rays[i], Stats ? stats + i : nullptr);
   if (AnyHit) occ[i] = h.valid() ? 1 : 0;
   else hits[i] = h;
@@ -26,16 +27,17 @@ __global__ void __launch_bounds__(kTraceBlock) trace_kernel(typename Accel::View
 /// `next` must be 0 at launch.
 template <class Accel, TriangleAlgo A, bool AnyHit>
 __global__ void __launch_bounds__(kTraceBlock) trace_persistent_kernel(typename Accel::View view, const PackedPrim* prims,
-                                                                        RebaseFrame rebase, const Ray* rays, uint32_t n, Hit* hits, uint8_t* occ,
-                                                                        uint32_t* next) {
+                                                                        RebaseFrame rebase, const Ray* rays, uint32_t n, uint32_t image_width,
+                                                                        Hit* hits, uint8_t* occ, unsigned long long* next) {
   const uint32_t lane = threadIdx.x & 31u;
+  const uint64_t slots = tile_order_slots(n, image_width);
   for (;;) {
-    uint32_t base = 0;
-    if (lane == 0) base = atomicAdd(next, 32u);
+    unsigned long long base = 0;
+    if (lane == 0) base = atomicAdd(next, 32ull);
     base = __shfl_sync(0xffffffffu, base, 0);
-    if (base >= n) return;
-    const uint32_t i = base + lane;
-    if (i < n) {
+    if (base >= slots) return;
+    uint32_t i;
+    if (tile_order_ray(base + lane, n, image_width, &i)) {
       const Hit h = trace_ray<Accel, A, AnyHit, false>(view, prims, rebase, rays[i], nullptr);
       if (AnyHit) occ[i] = h.valid() ? 1 : 0;
       else hits[i] = h;
@@ -45,7 +47,7 @@ __global__ void __launch_bounds__(kTraceBlock) trace_persistent_kernel(typename 
 
 template <class Accel, TriangleAlgo A>
 void launch_trace_kernel(const typename Accel::View& view, const LaunchArgs& a, KernelInfo* info = nullptr) {
-  const uint32_t blocks = (a.n + kTraceBlock - 1) / kTraceBlock;
+  const uint32_t blocks = uint32_t((tile_order_slots(a.n, a.image_width) + kTraceBlock - 1) / kTraceBlock);
   const bool any = a.occ != nullptr;
   const bool persistent = a.kernel == TraceKernel::Persistent && !a.stats;
   if (persistent) {
@@ -53,9 +55,10 @@ void launch_trace_kernel(const typename Accel::View& view, const LaunchArgs& a, 
                         : reinterpret_cast<const void*>(trace_persistent_kernel<Accel, A, false>);
     if (info) return describe_kernel(k, kTraceBlock, any ? "trace, any hit, persistent threads" : "trace, closest hit, persistent threads", info);
     static const uint32_t grid = resident_blocks(k, kTraceBlock);
-    check(cudaMemsetAsync(a.counter, 0, sizeof(uint32_t), a.stream), "resetting the ray counter");
-    if (any) trace_persistent_kernel<Accel, A, true><<<grid, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.hits, a.occ, a.counter);
-    else trace_persistent_kernel<Accel, A, false><<<grid, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.hits, a.occ, a.counter);
+    auto* counter = reinterpret_cast<unsigned long long*>(a.counter);
+    check(cudaMemsetAsync(counter, 0, sizeof(*counter), a.stream), "resetting the ray counter");
+    if (any) trace_persistent_kernel<Accel, A, true><<<grid, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.image_width, a.hits, a.occ, counter);
+    else trace_persistent_kernel<Accel, A, false><<<grid, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.image_width, a.hits, a.occ, counter);
     check_launch("persistent trace kernel");
     return;
   }
@@ -64,10 +67,10 @@ void launch_trace_kernel(const typename Accel::View& view, const LaunchArgs& a, 
                         : reinterpret_cast<const void*>(trace_kernel<Accel, A, false, false>);
     return describe_kernel(k, kTraceBlock, any ? "trace, any hit, thread per ray" : "trace, closest hit, thread per ray", info);
   }
-  if (any && a.stats) trace_kernel<Accel, A, true, true><<<blocks, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.hits, a.occ, a.stats);
-  else if (any) trace_kernel<Accel, A, true, false><<<blocks, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.hits, a.occ, a.stats);
-  else if (a.stats) trace_kernel<Accel, A, false, true><<<blocks, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.hits, a.occ, a.stats);
-  else trace_kernel<Accel, A, false, false><<<blocks, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.hits, a.occ, a.stats);
+  if (any && a.stats) trace_kernel<Accel, A, true, true><<<blocks, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.image_width, a.hits, a.occ, a.stats);
+  else if (any) trace_kernel<Accel, A, true, false><<<blocks, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.image_width, a.hits, a.occ, a.stats);
+  else if (a.stats) trace_kernel<Accel, A, false, true><<<blocks, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.image_width, a.hits, a.occ, a.stats);
+  else trace_kernel<Accel, A, false, false><<<blocks, kTraceBlock, 0, a.stream>>>(view, a.prims, a.rebase, a.rays, a.n, a.image_width, a.hits, a.occ, a.stats);
   check_launch("trace kernel");
 }
 
