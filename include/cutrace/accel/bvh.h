@@ -49,14 +49,36 @@ struct BvhView {
 /// current node without being loaded again; only a popped node is reloaded.
 struct Bvh {
   using View = BvhView;
+  /// The box test of the traversal: the exact slab test, or its FMA form (box.h).
+  struct ExactBoxes {
+    const BoxRay& br;
+    CT_HDI bool operator()(const BvhNode& n, float tmin, float tmax, float* t0, float* t1) const {
+      return intersect_box(n.box(), br, tmin, tmax, t0, t1);
+    }
+  };
+  struct FmaBoxes {
+    const FmaBoxRay& fr;
+    CT_HDI bool operator()(const BvhNode& n, float tmin, float tmax, float* t0, float* t1) const {
+      return intersect_box_fma(n.box(), fr, tmin, tmax, t0, t1);
+    }
+  };
+
   template <bool AnyHit, class Leaf>
   CT_HDI static void traverse(const View& v, const Ray& ray, Leaf& leaf, Hit& hit) {
     if (v.num_nodes == 0) return;
     const BoxRay br(ray);
     float t0, t1;
     leaf.count_node();
-    BvhNode n = v.nodes[0];
-    if (!intersect_box(n.box(), br, ray.tmin, hit.t, &t0, &t1)) return;
+    const BvhNode root = v.nodes[0];
+    if (!intersect_box(root.box(), br, ray.tmin, hit.t, &t0, &t1)) return;
+    // every node lies inside the root box: the FMA form's pad is set by it
+    const FmaBoxRay fr(br, root.box());
+    if (fr.ok) walk<AnyHit>(v, ray, leaf, hit, root, FmaBoxes{fr});
+    else walk<AnyHit>(v, ray, leaf, hit, root, ExactBoxes{br});
+  }
+
+  template <bool AnyHit, class Leaf, class Boxes>
+  CT_HDI static void walk(const View& v, const Ray& ray, Leaf& leaf, Hit& hit, BvhNode n, const Boxes& boxes) {
     struct Entry {
       uint32_t node;
       float t;
@@ -73,8 +95,8 @@ struct Bvh {
         float tl0, tl1, tr0, tr1;
         leaf.count_node();
         leaf.count_node();
-        const bool hl = intersect_box(nl.box(), br, ray.tmin, hit.t, &tl0, &tl1);
-        const bool hr = intersect_box(nr.box(), br, ray.tmin, hit.t, &tr0, &tr1);
+        const bool hl = boxes(nl, ray.tmin, hit.t, &tl0, &tl1);
+        const bool hr = boxes(nr, ray.tmin, hit.t, &tr0, &tr1);
         if (hl && hr) {
           const bool left_first = tl0 <= tr0;
           stack[sp++] = Entry{left_first ? r : l, left_first ? tr0 : tl0};

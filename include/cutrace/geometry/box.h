@@ -48,4 +48,60 @@ CT_HDI bool intersect_box(const Aabb& b, const BoxRay& r, float tmin, float tmax
   return t0 <= t1;
 }
 
+/// a·b + c: one fused multiply-add on the device, two roundings on the host (the host build never
+/// contracts); the pads of the FMA-form box tests cover either.
+CT_HDI float box_madd(float a, float b, float c) {
+#if CT_DEVICE_CODE
+  return fmaf(a, b, c);
+#else
+  return a * b + c;
+#endif
+}
+
+/// The slab test in the form t = plane·inv + (−o·inv), one multiply-add per plane instead of a
+/// subtraction and a multiply, made conservative by padding (the FMA-form box test of Ylitie et
+/// al. 2017 §3.3). The two terms are rounded at the size of the coordinates, not of t, so every
+/// distance carries an error below 3u·(|plane| + |o|)·|inv| (u = 2^-24); with every plane inside
+/// `bounds` (|plane| ≤ M per axis), near distances are lowered and far ones raised by
+/// 8u·(M + |o|)·|inv|, so the test accepts every box the exact slab test would (and at most that
+/// pad more). Usable only when `ok`: a zero or denormal direction component (inv not finite) or
+/// terms near overflow need the exact test (intersect_box).
+struct FmaBoxRay {
+  Vec3f inv, near_off, far_off;
+  bool ok = false;
+  CT_HDI FmaBoxRay(const BoxRay& r, const Aabb& bounds) : inv(r.inv) {
+    ok = true;
+    float no[3], fo[3];
+#if defined(__CUDACC__)
+#pragma unroll
+#endif
+    for (int a = 0; a < 3; ++a) {
+      const float m = fmaxf(fabsf(bounds.lo[a]), fabsf(bounds.hi[a]));
+      const float oi = -r.org[a] * r.inv[a];
+      const float pad = (m + fabsf(r.org[a])) * fabsf(r.inv[a]) * 1.1920928955078125e-07f;  // 8u = 2^-21
+      ok = ok && pad <= 1e30f;  // false for inf and NaN; below it every distance stays finite
+      no[a] = oi - pad;
+      fo[a] = oi + pad;
+    }
+    near_off = Vec3f(no[0], no[1], no[2]);
+    far_off = Vec3f(fo[0], fo[1], fo[2]);
+  }
+};
+
+/// intersect_box in the FMA form (r.ok must hold; `b` inside the bounds r was made for).
+CT_HDI bool intersect_box_fma(const Aabb& b, const FmaBoxRay& r, float tmin, float tmax, float* t_enter, float* t_exit) {
+  float t0 = tmin, t1 = tmax;
+#if defined(__CUDACC__)
+#pragma unroll
+#endif
+  for (int a = 0; a < 3; ++a) {
+    const bool neg = r.inv[a] < 0.f;
+    t0 = fmaxf(box_madd(neg ? b.hi[a] : b.lo[a], r.inv[a], r.near_off[a]), t0);
+    t1 = fminf(box_madd(neg ? b.lo[a] : b.hi[a], r.inv[a], r.far_off[a]), t1);
+  }
+  *t_enter = t0;
+  *t_exit = t1;
+  return t0 <= t1;
+}
+
 }  // namespace cutrace
