@@ -1,19 +1,22 @@
 // cutrace bench — rays per second on the standard views, validated against the CPU brute force.
 #include "bench.h"
 #include "cli_util.h"
+#include "commands.h"
 #include "views.h"
 
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
-#include <fstream>
 #include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <set>
 
 #include "cutrace/core/error.h"
+#include "cutrace/core/file_io.h"
 #include "cutrace/core/rng.h"
 #include "cutrace/render/ray_kinds.h"
 #include "cutrace/scene/loaders.h"
@@ -26,8 +29,6 @@
 
 namespace cutrace {
 namespace {
-
-using Clock = std::chrono::steady_clock;
 
 const char* kind_name(RayKind k) {
   switch (k) {
@@ -144,7 +145,7 @@ int run_bench(const BenchOptions& o) {
         variants.push_back({a, BruteMapping::RayPerThread, BvhBuilder::Sah, TraceKernel::Megakernel});
       continue;
     }
-    const bool over_bvh = a == AccelKind::Bvh || a == AccelKind::BvhStackless || a == AccelKind::Cwbvh;
+    const bool over_bvh = has_binary_bvh(a);
     for (BvhBuilder b : over_bvh ? builders : std::vector<BvhBuilder>{BvhBuilder::Sah})
       for (TraceKernel k : kernels) {
         if (k == TraceKernel::Wavefront && a != AccelKind::Bvh) {
@@ -169,6 +170,7 @@ int run_bench(const BenchOptions& o) {
     out_path = std::filesystem::path("bench/results") / ("bench-" + std::string(to_string(device)) + "-" + stamp + ".jsonl");
   }
   if (out_path.has_parent_path()) std::filesystem::create_directories(out_path.parent_path());
+  check_output_path(out_path.string());  // before the work, not after it
   const std::filesystem::path save_dir = o.save_rays;
   if (!save_dir.empty()) std::filesystem::create_directories(save_dir);
   std::vector<nlohmann::json> records;
@@ -251,7 +253,7 @@ int run_bench(const BenchOptions& o) {
         rec["scene"] = view.name;
         rec["triangles"] = scene.num_triangles();
         rec["accel"] = to_string(accel);
-        const bool binary = accel == AccelKind::Bvh || accel == AccelKind::BvhStackless || accel == AccelKind::Cwbvh;
+        const bool binary = has_binary_bvh(accel);
         rec["builder"] = binary ? nlohmann::json(to_string(builder)) : nlohmann::json(nullptr);
         rec["ray_kind"] = kind_name(kind);
         rec["variant"] = device == DeviceKind::Cpu ? "cpu-threads" : (accel == AccelKind::Brute ? to_string(mapping) : to_string(kernel));
@@ -323,15 +325,42 @@ int run_bench(const BenchOptions& o) {
     }
   }
   // write all records at once, atomically
-  const std::filesystem::path tmp = out_path.string() + ".tmp";
-  {
-    std::ofstream f(tmp);
-    for (const auto& r : records) f << r.dump() << "\n";
-    if (!f) throw Error(out_path.string() + ": cannot write results");
-  }
-  std::filesystem::rename(tmp, out_path);
+  std::string lines;
+  for (const auto& r : records) lines += r.dump() + "\n";
+  write_file_atomic(out_path.string(), lines.data(), lines.size());
   std::printf("results: %s\n", out_path.string().c_str());
   return failures ? 4 : 0;
+}
+
+Command add_bench_command(CLI::App& app) {
+  auto bo = std::make_shared<BenchOptions>();
+  if (const char* env = std::getenv("CUTRACE_SCENES")) bo->scenes_dir = env;
+  CLI::App* cmd = app.add_subcommand("bench", "Rays per second on the standard views, validated against the CPU");
+  cmd->add_option("--scenes-dir", bo->scenes_dir, "Folder with views.json and the meshes ($CUTRACE_SCENES)")->capture_default_str();
+  cmd->add_option("--views", bo->views_file, "views.json to read (default: <scenes-dir>/views.json)");
+  cmd->add_option("--scene", bo->scenes, "Comma-separated view names (default: all)");
+  cmd->add_option("--ray-kind", bo->ray_kinds, "Comma-separated: primary, shadow, ao, diffuse")->capture_default_str();
+  cmd->add_option("--accel", bo->accels, "Comma-separated structures: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
+      ->capture_default_str();
+  cmd->add_option("--builder", bo->builders, "Comma-separated BVH builders for bvh, bvh-stackless, cwbvh: sah, lbvh, ploc")
+      ->capture_default_str();
+  cmd->add_option("--variant", bo->variants, "Comma-separated brute-force GPU thread mappings")->capture_default_str();
+  cmd->add_option("--kernel", bo->kernels, "Comma-separated kernel organisations of the structures: megakernel, persistent, wavefront (bvh only)")
+      ->capture_default_str();
+  cmd->add_option("--device", bo->device, "cuda or cpu")->capture_default_str();
+  cmd->add_option("--triangle", bo->triangle, "ray-triangle test")->capture_default_str();
+  cmd->add_option("--width", bo->width, "Image width")->capture_default_str()->check(image_side_range());
+  cmd->add_option("--height", bo->height, "Image height")->capture_default_str()->check(image_side_range());
+  cmd->add_option("--runs", bo->runs, "Timed runs (median reported)")->capture_default_str()->check(runs_range());
+  cmd->add_option("--warmup", bo->warmup, "Untimed warm-up runs")->capture_default_str()->check(number_in(0, 1e6));
+  cmd->add_option("--validate", bo->validate, "Rays checked against the CPU brute force")->capture_default_str()->check(number_in(0, 1e12));
+  cmd->add_option("--threads", bo->threads, "CPU threads (0 = all)")->check(threads_range());
+  cmd->add_option("-o,--out", bo->out, "Result file, JSON lines (default: bench/results/bench-<device>-<date>.jsonl)");
+  cmd->add_option("--commit", bo->commit, "Commit id to record (default: the one configured)");
+  cmd->add_option("--save-rays", bo->save_rays,
+                  "Folder for the rays of each scene and kind (<scene>-<kind>.rays) and each structure's hits "
+                  "(<scene>-<kind>-<accel>.hits, .occ for shadow/ao), raw formats of docs/raw_rays.md");
+  return {cmd, [bo] { return run_bench(*bo); }};
 }
 
 }  // namespace cutrace

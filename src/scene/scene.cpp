@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "cutrace/core/error.h"
 #include "cutrace/geometry/primitive.h"
 
 namespace cutrace {
@@ -26,7 +27,30 @@ uint32_t Scene::add_material(const std::string& name, const Material& m) {
   return static_cast<uint32_t>(materials.size() - 1);
 }
 
+void check_scene_counts(uint64_t vertices, uint64_t triangles, uint64_t spheres) {
+  constexpr uint64_t kMax = UINT32_MAX - 1ull;
+  if (vertices > kMax)
+    throw Error(std::to_string(vertices) + " vertices in one mesh: more than 32-bit indices address (at most " +
+                std::to_string(kMax) + ")");
+  if (triangles > kMax || spheres > kMax - triangles)
+    throw Error(std::to_string(triangles) + " triangles and " + std::to_string(spheres) +
+                " spheres: more primitives than 32-bit ids number (at most " + std::to_string(kMax) + ")");
+}
+
+std::string camera_problem(const Camera& c) {
+  if (!is_finite(c.eye)) return "eye is not finite";
+  if (!is_finite(c.target)) return "target is not finite";
+  if (!is_finite(c.up)) return "up is not finite";
+  if (!(c.vfov_deg > 0.f && c.vfov_deg < 180.f)) return "vfov " + std::to_string(c.vfov_deg) + " is outside (0, 180)";
+  const Vec3f view = c.target - c.eye;
+  if (!(length(view) > 0.f)) return "eye equals target";
+  if (!(length(cross(normalize(view), c.up)) > 1e-6f * length(c.up))) return "up is parallel to the view direction";
+  return std::string();
+}
+
 void Scene::append(const Scene& o) {
+  check_scene_counts(uint64_t(positions.size()) + o.positions.size(), uint64_t(indices.size() / 3) + o.indices.size() / 3,
+                     uint64_t(spheres.size()) + o.spheres.size());
   const uint32_t vbase = static_cast<uint32_t>(positions.size());
   std::vector<uint32_t> remap(o.materials.size());
   for (size_t m = 0; m < o.materials.size(); ++m) remap[m] = add_material(o.material_names[m], o.materials[m]);

@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <string>
 
 #include "cutrace/core/ray.h"
 
@@ -20,6 +21,11 @@ struct Camera {
   Vec3f up{0.f, 1.f, 0.f};
   float vfov_deg = 45.f;  ///< vertical field of view, degrees
 };
+
+/// Why `c` cannot make an image: empty when it can, else what is wrong ("eye equals target", "up
+/// is parallel to the view direction", "vfov 0 is outside (0, 180)", "eye is not finite"), for
+/// front ends to report with the option or file that set the camera (host only).
+std::string camera_problem(const Camera& c);
 
 /// The camera's frame and scale in double, computed once per image.
 struct CameraFrame {

@@ -24,6 +24,11 @@ struct LoadStats {
   uint64_t polygons_triangulated = 0; ///< faces with more than 3 vertices, fan-triangulated
 };
 
+/// Throws cutrace::Error when a scene of `vertices` vertices, `triangles` triangles and `spheres`
+/// spheres cannot be indexed with 32 bits: vertex indices below 2^32 - 1, primitive ids (triangles
+/// then spheres) below 2^32 - 1 (UINT32_MAX marks "none").
+void check_scene_counts(uint64_t vertices, uint64_t triangles, uint64_t spheres);
+
 struct Scene {
   std::vector<Vec3f> positions;         ///< vertex positions
   std::vector<uint32_t> indices;        ///< 3 per triangle, into positions
@@ -48,6 +53,7 @@ struct Scene {
   /// Index of a material named `name`, appending `m` under that name if there is none.
   uint32_t add_material(const std::string& name, const Material& m);
   /// Appends another scene's geometry, materials and lights (used by scene files).
+  /// Throws Error (check_scene_counts) when the merged scene would not fit 32-bit indices.
   void append(const Scene& other);
   /// Bytes held by geometry and materials (for `cutrace info`).
   size_t memory_bytes() const;
