@@ -7,6 +7,7 @@
 
 #include "cutrace/core/error.h"
 #include "cutrace/core/file_io.h"
+#include "cutrace/scene/loaders.h"
 
 namespace cutrace {
 namespace {
@@ -73,6 +74,7 @@ class ViewReader {
 
 std::vector<View> read_views(const std::string& file) {
   const std::string text = read_file_string(file);
+  check_json_depth(text, file);  // nlohmann copies and prints values recursively
   json j;
   try {
     j = json::parse(text);

@@ -112,7 +112,7 @@ void unregister_temp(int slot) {
   if (slot >= 0) g_slot_state[slot].store(kFree, std::memory_order_release);
 }
 
-extern "C" void remove_temp_files_on_signal(int sig, siginfo_t* info, void* context) {
+void remove_temp_files_on_signal(int sig, siginfo_t* info, void* context) {
   const int saved_errno = errno;
   for (int s = 0; s < kTempSlots; ++s)
     if (g_slot_state[s].load(std::memory_order_acquire) == kRegistered) ::unlink(g_slot_path[s]);

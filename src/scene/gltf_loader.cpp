@@ -1,6 +1,7 @@
 // glTF 2.0 loader (.gltf and .glb) on top of tinygltf: tinygltf parses the file and its buffers;
 // this file walks the node tree, applies the node transforms and gathers triangle primitives.
-// External files are read only from inside the folder of the glTF file.
+// External files are read only from inside the folder of the glTF file. tinygltf is not trusted
+// with hostile bytes: the GLB layout and the JSON nesting depth are checked here before it sees them.
 #define TINYGLTF_IMPLEMENTATION
 #define TINYGLTF_NO_STB_IMAGE
 #define TINYGLTF_NO_STB_IMAGE_WRITE
@@ -11,6 +12,7 @@
 #include <filesystem>
 
 #include "cutrace/core/error.h"
+#include "cutrace/core/file_io.h"
 #include "cutrace/scene/loaders.h"
 #include "scene/loader_util.h"
 
@@ -19,10 +21,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-/// tinygltf file-system callbacks that read only files inside `root` (the glTF file's folder,
-/// canonical): references that resolve elsewhere ("..", symbolic links) are refused.
+/// tinygltf file-system callbacks that read only files inside `root` (the glTF file's folder):
+/// references that resolve elsewhere ("..", symbolic links) are refused (detail::is_inside_folder).
 struct SandboxedFiles {
-  fs::path root;
+  std::string root;
 
   static bool exists(const std::string& path, void*) {
     std::error_code ec;
@@ -30,15 +32,12 @@ struct SandboxedFiles {
   }
   static std::string expand(const std::string& path, void*) { return path; }  // no ~ or $VAR expansion
   static bool read(std::vector<unsigned char>* out, std::string* err, const std::string& path, void* self) {
-    std::error_code ec;
-    const fs::path real = fs::weakly_canonical(path, ec);
-    const fs::path rel = real.lexically_relative(static_cast<SandboxedFiles*>(self)->root);
-    if (ec || rel.empty() || *rel.begin() == "..") {
+    if (!detail::is_inside_folder(static_cast<SandboxedFiles*>(self)->root, path)) {
       *err = "refusing to read a file outside the scene folder";
       return false;
     }
     try {
-      const std::string data = detail::read_file(path);
+      const std::string data = read_file_string(path);
       out->assign(data.begin(), data.end());
       return true;
     } catch (const Error& e) {
@@ -57,6 +56,44 @@ bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, in
   return true;
 }
 
+/// The triangles a glTF file may expand to when nodes share meshes (flattened instances).
+constexpr uint64_t kMaxInstancedGltfTriangles = uint64_t(1) << 26;
+
+/// Little-endian uint32 at `p`.
+uint32_t get_u32(const char* p) {
+  const auto* b = reinterpret_cast<const unsigned char*>(p);
+  return uint32_t(b[0]) | uint32_t(b[1]) << 8 | uint32_t(b[2]) << 16 | uint32_t(b[3]) << 24;
+}
+
+/// Checks a .glb against the layout of the glTF 2.0 spec (section "GLB File Format Specification")
+/// and returns its JSON chunk: a 12-byte header (magic, version 2, total length equal to the
+/// data's size), then chunks (length, type, data of `length` bytes, a multiple of 4) that tile the
+/// rest exactly, the first of type JSON, a second (when present) of type BIN. tinygltf accepts a
+/// BIN chunk that runs 8 bytes past the end of the data.
+std::string_view glb_json_chunk(std::string_view data, const std::string& path) {
+  const auto fail = [&path](const std::string& msg) { throw Error(path, 0, "GLB: " + msg); };
+  if (data.size() < 20) fail("shorter than its 12-byte header and one chunk header");
+  if (get_u32(data.data() + 4) != 2) fail("version " + std::to_string(get_u32(data.data() + 4)) + " (expected 2)");
+  const uint32_t total = get_u32(data.data() + 8);
+  if (total != data.size())
+    fail("header says " + std::to_string(total) + " bytes, the file has " + std::to_string(data.size()));
+  std::string_view json;
+  size_t offset = 12, index = 0;
+  for (; offset < data.size(); ++index) {
+    const std::string chunk = "chunk " + std::to_string(index);
+    if (data.size() - offset < 8) fail(chunk + ": its 8-byte header runs past the end of the file");
+    const uint32_t length = get_u32(data.data() + offset), type = get_u32(data.data() + offset + 4);
+    if (length > data.size() - offset - 8)
+      fail(chunk + ": length " + std::to_string(length) + " runs past the end of the file");
+    if (length % 4 != 0) fail(chunk + ": length " + std::to_string(length) + " is not a multiple of 4");
+    if (index == 0 && type != 0x4E4F534Au) fail("the first chunk is not of type JSON");
+    if (index == 1 && type != 0x004E4942u) fail("the second chunk is not of type BIN");
+    if (index == 0) json = data.substr(offset + 8, length);
+    offset += 8 + size_t(length);
+  }
+  return json;
+}
+
 /// The elements of an accessor: `count` of them, `stride` bytes apart, from `data`.
 struct AccessorData {
   const unsigned char* data;
@@ -70,15 +107,11 @@ class GltfReader {
 
   Scene read() {
     add_materials();
-    visited_.assign(model_.nodes.size(), false);
     const int scene = model_.defaultScene >= 0 ? model_.defaultScene : (model_.scenes.empty() ? -1 : 0);
     if (scene >= static_cast<int>(model_.scenes.size()))
       fail("default scene " + std::to_string(scene) + " does not exist");
-    if (scene < 0) {
-      for (size_t m = 0; m < model_.meshes.size(); ++m) add_mesh(static_cast<int>(m), detail::Affine());
-    } else {
-      for (int n : model_.scenes[scene].nodes) add_node(n);
-    }
+    check_instancing(scene);
+    for_each_mesh_use(scene, [this](int mesh, const detail::Affine& xf) { add_mesh(mesh, xf); });
     detail::finalize_mesh(&scene_);
     return std::move(scene_);
   }
@@ -130,9 +163,53 @@ class GltfReader {
     return a;
   }
 
+  /// Calls f(mesh, world transform) for every use of a mesh by the nodes of scene `scene` (every
+  /// mesh once when there is no scene), in file order.
+  template <class F>
+  void for_each_mesh_use(int scene, F&& f) {
+    visited_.assign(model_.nodes.size(), false);
+    if (scene < 0) {
+      for (size_t m = 0; m < model_.meshes.size(); ++m) f(static_cast<int>(m), detail::Affine());
+    } else {
+      for (int n : model_.scenes[static_cast<size_t>(scene)].nodes) for_each_node_mesh(n, f);
+    }
+  }
+
+  /// Triangles of mesh `index` (its triangle primitives' index or vertex counts / 3), unchecked.
+  uint64_t mesh_triangles(int index) const {
+    uint64_t n = 0;
+    for (const tinygltf::Primitive& prim : at(model_.meshes, index, "mesh").primitives) {
+      if (prim.mode != TINYGLTF_MODE_TRIANGLES && prim.mode != -1) continue;
+      const auto pos = prim.attributes.find("POSITION");
+      const int a = prim.indices >= 0 ? prim.indices : (pos == prim.attributes.end() ? -1 : pos->second);
+      if (a >= 0) n += at(model_.accessors, a, "accessor").count / 3;
+    }
+    return n;
+  }
+
+  /// Meshes used by several nodes are copied into the one mesh cutrace traces (instances are
+  /// flattened): before anything is copied, the triangles this makes are limited to
+  /// kMaxInstancedGltfTriangles (docs/scene_format.md), so that a small file cannot ask for
+  /// unbounded memory. A file whose meshes are each used once has no limit of its own.
+  void check_instancing(int scene) {
+    std::vector<bool> used(model_.meshes.size(), false);
+    uint64_t expanded = 0;
+    int shared = -1;  // a mesh used more than once
+    for_each_mesh_use(scene, [&](int mesh, const detail::Affine&) {
+      expanded += mesh_triangles(mesh);
+      if (used[static_cast<size_t>(mesh)]) shared = mesh;
+      used[static_cast<size_t>(mesh)] = true;
+    });
+    if (shared >= 0 && expanded > kMaxInstancedGltfTriangles)
+      fail("instancing: nodes share meshes (mesh " + std::to_string(shared) + " among them) and expand to " +
+           std::to_string(expanded) + " triangles, more than the " + std::to_string(kMaxInstancedGltfTriangles) +
+           " allowed for flattened instances");
+  }
+
   /// The meshes under root node `root`, with the node transforms composed down the tree
   /// (iteratively: a file's tree may be deep).
-  void add_node(int root) {
+  template <class F>
+  void for_each_node_mesh(int root, F& f) {
     std::vector<std::pair<int, detail::Affine>> stack{{root, detail::Affine()}};
     while (!stack.empty()) {
       const auto [index, above] = stack.back();
@@ -142,7 +219,7 @@ class GltfReader {
         fail("node " + std::to_string(index) + " is reached twice (the node graph must be a tree)");
       visited_[static_cast<size_t>(index)] = true;
       const detail::Affine world = above * local_transform(n);
-      if (n.mesh >= 0) add_mesh(n.mesh, world);
+      if (n.mesh >= 0) f(n.mesh, world);
       for (auto c = n.children.rbegin(); c != n.children.rend(); ++c) stack.emplace_back(*c, world);
     }
   }
@@ -235,12 +312,15 @@ class GltfReader {
 }  // namespace
 
 Scene load_gltf(const std::string& path) {
-  return load_gltf_from_memory(detail::read_file(path), path, detail::parent_folder(path));
+  return load_gltf_from_memory(read_file_string(path), path, detail::parent_folder(path));
 }
 
 Scene load_gltf_from_memory(std::string_view data, const std::string& path, const std::string& folder) {
   if (data.size() > UINT32_MAX) throw Error(path, 0, "file larger than 4 GiB");
-  SandboxedFiles files{fs::weakly_canonical(fs::absolute(folder))};
+  const bool binary = data.compare(0, 4, "glTF") == 0;
+  // tinygltf converts JSON values recursively: a deep nesting would overflow the stack
+  check_json_depth(binary ? glb_json_chunk(data, path) : data, path);
+  SandboxedFiles files{folder};
   tinygltf::TinyGLTF gltf;
   gltf.SetFsCallbacks(
       {&SandboxedFiles::exists, &SandboxedFiles::expand, &SandboxedFiles::read, &SandboxedFiles::write, &files});
@@ -249,7 +329,6 @@ Scene load_gltf_from_memory(std::string_view data, const std::string& path, cons
   std::string err, warn;
   const auto* bytes = reinterpret_cast<const unsigned char*>(data.data());
   const auto size = static_cast<unsigned int>(data.size());
-  const bool binary = data.compare(0, 4, "glTF") == 0;
   const bool ok = binary ? gltf.LoadBinaryFromMemory(&model, &err, &warn, bytes, size, folder)
                          : gltf.LoadASCIIFromString(&model, &err, &warn, data.data(), size, folder);
   if (!ok || !warn.empty()) {

@@ -1,10 +1,6 @@
 // Helpers shared by the scene loaders.
 #include "scene/loader_util.h"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -16,31 +12,6 @@
 #include "cutrace/core/error.h"
 
 namespace cutrace::detail {
-
-std::string read_file(const std::string& path) {
-  const auto fail = [&path](int err) { return Error("cannot open file: " + path + ": " + std::strerror(err)); };
-  struct File {
-    int fd;
-    ~File() { ::close(fd); }
-  };
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw fail(errno);
-  const File file{fd};
-  struct stat st {};
-  if (::fstat(fd, &st) != 0) throw fail(errno);
-  if (S_ISDIR(st.st_mode)) throw fail(EISDIR);
-  std::string data(static_cast<size_t>(st.st_size), '\0');
-  size_t done = 0;
-  while (done < data.size()) {
-    const ssize_t n = ::read(fd, data.data() + done, data.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) throw fail(errno);
-    if (n == 0) break;  // the file shrank while we read it
-    done += static_cast<size_t>(n);
-  }
-  data.resize(done);
-  return data;
-}
 
 std::string lower_extension(const std::string& path) {
   std::string ext = std::filesystem::path(path).extension().string();
@@ -56,6 +27,16 @@ std::string parent_folder(const std::string& path) {
 std::string resolve_path(const std::string& folder, const std::string& rel) {
   const std::filesystem::path p(rel);
   return p.is_absolute() ? rel : (std::filesystem::path(folder) / p).string();
+}
+
+bool is_inside_folder(const std::string& folder, const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec1, ec2;
+  const fs::path root = fs::weakly_canonical(fs::absolute(folder), ec1);
+  const fs::path real = fs::weakly_canonical(fs::absolute(path), ec2);
+  if (ec1 || ec2) return false;
+  const fs::path rel = real.lexically_relative(root);
+  return !rel.empty() && *rel.begin() != "..";
 }
 
 bool LineCursor::next(std::string_view* line) {

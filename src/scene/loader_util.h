@@ -1,7 +1,7 @@
 #pragma once
 /// \file loader_util.h
-/// Helpers shared by the scene loaders (host only, internal to src/scene): whole-file reading with
-/// a clear error, a line cursor for text formats, number parsing with std::from_chars, affine
+/// Helpers shared by the scene loaders (host only, internal to src/scene; files are read through
+/// core/file_io.h): a line cursor for text formats, number parsing with std::from_chars, affine
 /// transforms, and the common clean-up every loader applies to the mesh it produced.
 
 #include <cstdint>
@@ -12,9 +12,6 @@
 
 namespace cutrace::detail {
 
-/// The whole file at `path` as bytes. Throws Error("cannot open file: <path>: <strerror>").
-std::string read_file(const std::string& path);
-
 /// The extension of `path` in lower case, with its dot (".obj"); empty when there is none.
 std::string lower_extension(const std::string& path);
 
@@ -23,6 +20,12 @@ std::string parent_folder(const std::string& path);
 
 /// `rel` resolved against `folder` unless it is absolute.
 std::string resolve_path(const std::string& folder, const std::string& rel);
+
+/// Whether `path` lies inside `folder` once both are made canonical (".." and symbolic links
+/// resolved, as far as they exist): the sandbox rule for files a scene file names itself (glTF
+/// buffer URIs, OBJ material libraries, texture files). Files the user names — the scene path,
+/// the meshes of a JSON scene — are not confined.
+bool is_inside_folder(const std::string& folder, const std::string& path);
 
 /// Iterates over the lines of a text buffer; handles "\n" and "\r\n" endings and counts lines
 /// from 1.

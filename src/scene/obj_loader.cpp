@@ -3,6 +3,7 @@
 #include <unordered_map>
 
 #include "cutrace/core/error.h"
+#include "cutrace/core/file_io.h"
 #include "cutrace/scene/loaders.h"
 #include "scene/loader_util.h"
 
@@ -265,9 +266,12 @@ class ObjParser {
   void material_library(std::string_view rest) {
     for (std::string_view tok = detail::next_token(&rest); !tok.empty(); tok = detail::next_token(&rest)) {
       const std::string mtl = detail::resolve_path(folder_, std::string(tok));
+      if (!detail::is_inside_folder(folder_, mtl))
+        fail("mtllib: refusing to read '" + std::string(tok) + "': outside the scene folder " + folder_ +
+             " (material libraries are read from the OBJ file's folder only)");
       std::string text;
       try {
-        text = detail::read_file(mtl);
+        text = read_file_string(mtl);
       } catch (const Error& e) {
         fail(std::string("mtllib: ") + e.what());
       }
@@ -295,7 +299,7 @@ Scene load_obj_from_memory(std::string_view data, const std::string& name, const
 }
 
 Scene load_obj(const std::string& path) {
-  return load_obj_from_memory(detail::read_file(path), path, detail::parent_folder(path));
+  return load_obj_from_memory(read_file_string(path), path, detail::parent_folder(path));
 }
 
 }  // namespace cutrace

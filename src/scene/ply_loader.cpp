@@ -6,6 +6,7 @@
 #include <cstring>
 
 #include "cutrace/core/error.h"
+#include "cutrace/core/file_io.h"
 #include "cutrace/scene/loaders.h"
 #include "scene/loader_util.h"
 
@@ -421,7 +422,7 @@ class PlyBody {
 
 }  // namespace
 
-Scene load_ply(const std::string& path) { return load_ply_from_memory(detail::read_file(path), path); }
+Scene load_ply(const std::string& path) { return load_ply_from_memory(read_file_string(path), path); }
 
 Scene load_ply_from_memory(std::string_view data, const std::string& path) {
   const PlyHeader h = parse_header(path, data);

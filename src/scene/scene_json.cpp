@@ -2,10 +2,12 @@
 // extension. Every key is checked: unknown keys and wrong types are errors naming the key path.
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <nlohmann/json.hpp>
 #include <optional>
 
 #include "cutrace/core/error.h"
+#include "cutrace/core/file_io.h"
 #include "cutrace/scene/loaders.h"
 #include "scene/loader_util.h"
 
@@ -60,6 +62,7 @@ class JsonSceneReader {
   JsonSceneReader(const std::string& name, const std::string& folder) : path_(name), folder_(folder) {}
 
   Scene read(std::string_view text) {
+    check_json_depth(text, path_, kMaxJsonDepth, /*comments=*/true);
     json root;
     try {
       root = json::parse(text, nullptr, true, /*ignore_comments=*/true);
@@ -277,7 +280,11 @@ class JsonSceneReader {
       m.stats.degenerate_triangles = 0;
       detail::finalize_mesh(&m);
     }
-    scene_.append(m);
+    try {
+      scene_.append(m);
+    } catch (const Error& e) {
+      fail(p, e.what());
+    }
   }
 
   void sphere(const json& j, const std::string& p) {
@@ -301,12 +308,40 @@ class JsonSceneReader {
 
 }  // namespace
 
+void check_json_depth(std::string_view text, const std::string& name, size_t max_depth, bool comments) {
+  size_t depth = 0;
+  uint64_t line = 1;
+  for (size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (c == '\n') {
+      ++line;
+    } else if (c == '"') {  // a string: to its closing quote, escapes skipped
+      for (++i; i < text.size() && text[i] != '"'; ++i) {
+        if (text[i] == '\\') ++i;
+        else if (text[i] == '\n') ++line;
+      }
+    } else if (comments && c == '/' && i + 1 < text.size() && text[i + 1] == '/') {
+      const size_t nl = text.find('\n', i);
+      i = nl == std::string_view::npos ? text.size() : nl - 1;  // the newline itself is counted above
+    } else if (comments && c == '/' && i + 1 < text.size() && text[i + 1] == '*') {
+      const size_t end = std::min(text.find("*/", i + 2), text.size());
+      line += uint64_t(std::count(text.begin() + long(i), text.begin() + long(end), '\n'));
+      i = end + 1;
+    } else if (c == '[' || c == '{') {
+      if (++depth > max_depth)
+        throw Error(name, line, "JSON nested deeper than " + std::to_string(max_depth) + " levels");
+    } else if ((c == ']' || c == '}') && depth > 0) {
+      --depth;
+    }
+  }
+}
+
 Scene load_scene_json_from_memory(std::string_view data, const std::string& name, const std::string& folder) {
   return JsonSceneReader(name, folder).read(data);
 }
 
 Scene load_scene_json(const std::string& path) {
-  return load_scene_json_from_memory(detail::read_file(path), path, detail::parent_folder(path));
+  return load_scene_json_from_memory(read_file_string(path), path, detail::parent_folder(path));
 }
 
 Scene load_scene(const std::string& path) {
@@ -319,6 +354,15 @@ Scene load_scene(const std::string& path) {
   }
   Scene scene = loader(path);
   if (scene.num_primitives() == 0) throw Error(path, 0, "scene has no geometry");
+  // every loader keeps finite coordinates only, but their span can still overflow float: the
+  // bounds' diagonal sets the ray offsets and the default camera
+  const Aabb b = scene.bounds();
+  if (!std::isfinite(length(b.extent()))) {
+    char span[160];
+    std::snprintf(span, sizeof span, "[%g %g %g] .. [%g %g %g]", b.lo.x, b.lo.y, b.lo.z, b.hi.x, b.hi.y, b.hi.z);
+    throw Error(path, 0, std::string("coordinates too far apart: the bounds ") + span +
+                             " have a diagonal beyond float's range (keep the scene's extent below about 1e19)");
+  }
   return scene;
 }
 

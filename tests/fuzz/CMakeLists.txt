@@ -2,12 +2,13 @@
 # folder of their own configured with clang:
 #   CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCUTRACE_FUZZ=ON -DCUTRACE_CUDA=OFF -DCUTRACE_PYTHON=OFF
 #   cmake --build build-fuzz --target cutrace_fuzzers
-# Only the scene sources (src/scene) are compiled with the fuzzer and sanitizer instrumentation, into
-# a library of their own; the rest of the project is not needed by the harnesses.
+# Only the scene sources (src/scene) and the file reading they use (src/core/file_io.cpp) are compiled
+# with the fuzzer and sanitizer instrumentation, into a library of their own; the rest of the
+# project is not needed by the harnesses.
 set(CUTRACE_FUZZ_FLAGS -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -g -O1 -UNDEBUG)
 
 file(GLOB CUTRACE_FUZZ_SCENE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/scene/*.cpp)
-add_library(cutrace_fuzz_scene STATIC ${CUTRACE_FUZZ_SCENE_SOURCES})
+add_library(cutrace_fuzz_scene STATIC ${CUTRACE_FUZZ_SCENE_SOURCES} ${PROJECT_SOURCE_DIR}/src/core/file_io.cpp)
 target_include_directories(cutrace_fuzz_scene PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_compile_definitions(cutrace_fuzz_scene PUBLIC CUTRACE_HAS_CUDA=0)
 target_compile_options(cutrace_fuzz_scene PUBLIC ${CUTRACE_FUZZ_FLAGS} PRIVATE ${CUTRACE_WARNINGS})

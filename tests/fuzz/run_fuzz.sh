@@ -46,7 +46,8 @@ mkdir -p "$WORK/tmp"
 export TMPDIR="$WORK/tmp"  # the harnesses' scene folders: removed with $WORK, even after a crash
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=0}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1}
-OPTS=(-timeout=10 -rss_limit_mb=2048 -max_len=65536)
+# inputs up to 256 KiB: deep JSON nesting and large GLB chunks need room (libFuzzer's default is 4 KiB)
+OPTS=(-timeout=10 -rss_limit_mb=2048 -max_len=262144)
 
 # every regression input once (each must load or be rejected with cutrace::Error)
 for l in "${LOADERS[@]}"; do

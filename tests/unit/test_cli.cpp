@@ -1,5 +1,6 @@
 // The cutrace command: exit codes and messages for good and bad input, and no partial output.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 
 #include <algorithm>
@@ -439,5 +440,97 @@ TEST(Cli, BenchSavesTheRaysItMeasured) {
   size_t files = 0;
   for (const auto& e : fs::directory_iterator(dir)) files += e.is_regular_file();
   EXPECT_EQ(files, 4u + 8u);  // a rays file per kind, an answer per kind and structure
+  fs::remove_all(d);
+}
+
+// ---------------------------------------------------------------- hostile input at the front door
+
+namespace {
+
+void write_text(const fs::path& p, const std::string& text) { std::ofstream(p, std::ios::binary) << text; }
+
+/// Runs `args`, expecting exit code 1 or 2 and each of `parts` in the output.
+void expect_refused(const std::string& args, std::initializer_list<std::string> parts) {
+  const CliRun r = run_cli(args);
+  EXPECT_TRUE(r.code == 1 || r.code == 2) << args << "\nexit " << r.code << "\n" << r.output;
+  EXPECT_NE(r.output.find("error"), std::string::npos) << args << "\n" << r.output;
+  for (const std::string& p : parts) EXPECT_NE(r.output.find(p), std::string::npos) << args << ": '" << p << "' not in\n" << r.output;
+}
+
+}  // namespace
+
+TEST(Cli, NumericOptionsAreCheckedAtTheFrontDoor) {
+  const fs::path d = temp_dir("numbers");
+  const std::string render = "render demo --device cpu -q --width 8 --height 8 -o " + (d / "x.png").string() + " ";
+  for (const char* fov : {"nan", "-1", "0", "180", "inf"}) expect_refused(render + "--fov " + fov, {"--fov"});
+  expect_refused(render + "--threads -3", {"--threads"});
+  expect_refused(render + "--grid-lambda 0", {"--grid-lambda"});
+  expect_refused(render + "--grid-lambda nan", {"--grid-lambda"});
+  expect_refused(render + "--light 1,2,nan", {"--light", "nan"});
+  expect_refused(render + "--light inf,2,3", {"--light"});
+  expect_refused(render + "--light 1,2,3,-1", {"--light", "negative"});
+  expect_refused(render + "--camera 0,0,0,0,0,0", {"camera", "eye equals target"});
+  expect_refused(render + "--camera 0,0,3,0,0,0 --up 0,0,1", {"camera", "up is parallel"});
+  expect_refused(render + "--camera 0,0,3,0,0,0,nan", {"--camera"});
+  const std::string bench = "bench --device cpu --views " + (d / "none.json").string() + " ";
+  expect_refused(bench + "--width 0", {"--width"});
+  expect_refused(bench + "--height -3", {"--height"});
+  expect_refused(bench + "--runs 0", {"--runs"});
+  expect_refused(bench + "--validate -3", {"--validate"});
+  expect_refused(bench + "--warmup -1", {"--warmup"});
+  expect_refused("trace demo --rays x.rays -o y.hits --runs 0", {"--runs"});
+  expect_refused("trace demo --rays x.rays -o y.hits --threads -1", {"--threads"});
+  expect_refused("info demo --grid-lambda -5", {"--grid-lambda"});
+  EXPECT_FALSE(has_files(d));
+  fs::remove_all(d);
+}
+
+TEST(Cli, ViewsFilesOfTheWrongShapeNameFileViewAndKey) {
+  const fs::path d = temp_dir("views");
+  const std::string render = "render demo --device cpu -q --width 8 --height 8 -o " + (d / "x.png").string() + " --view ";
+  const std::string good = R"("mesh": "m.obj", "target": [0, 0, 0], "up": [0, 1, 0], "vfov": 40, "light": [0, 2, 0], "ao_radius": 1)";
+  write_text(d / "short.json", R"({"v": {"eye": [0, 0], )" + good + "}}");
+  expect_refused(render + (d / "short.json").string() + ":v", {"short.json", "view 'v'", "key 'eye'", "3 finite numbers"});
+  write_text(d / "list.json", "[1, 2, 3]");
+  expect_refused(render + (d / "list.json").string() + ":v", {"list.json", "expected an object"});
+  write_text(d / "str.json", R"({"v": "not a view"})");
+  expect_refused(render + (d / "str.json").string() + ":v", {"str.json", "view 'v'", "expected an object"});
+  write_text(d / "nan.json", R"({"v": {"mesh": "m.obj", "eye": [0, 0, 3], "target": [0, 0, 0], "up": [0, 1, 0],
+                                         "vfov": "wide", "light": [0, 2, 0], "ao_radius": 1}})");
+  expect_refused(render + (d / "nan.json").string() + ":v", {"nan.json", "key 'vfov'", "finite number"});
+  write_text(d / "same.json", R"({"v": {"eye": [0, 0, 0], )" + good + "}}");
+  expect_refused(render + (d / "same.json").string() + ":v", {"same.json", "view 'v'", "eye equals target"});
+  write_text(d / "missing.json", R"({"v": {"eye": [0, 0, 3]}})");
+  expect_refused(render + (d / "missing.json").string() + ":v", {"missing.json", "key 'mesh'", "missing"});
+  fs::remove_all(d);
+}
+
+TEST(Cli, PathsThatAreNotRegularFilesAreRefusedWithoutBlocking) {
+  const fs::path d = temp_dir("fifo");
+  const fs::path fifo = d / "pipe";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  fs::create_symlink(fifo, d / "pipe.obj");
+  const std::string out = " -o " + (d / "x.png").string();
+  expect_refused("render " + (d / "pipe.obj").string() + out, {"pipe.obj", "not a regular file (a FIFO)"});
+  expect_refused("render demo --device cpu -q --view " + fifo.string() + ":v" + out, {"pipe", "a FIFO"});
+  expect_refused("trace demo --rays " + fifo.string() + " -o " + (d / "x.hits").string(), {"pipe", "a FIFO"});
+  expect_refused("trace demo --rays /dev/zero -o " + (d / "x.hits").string(), {"/dev/zero", "a character device"});
+  expect_refused("bench --device cpu --views /dev/zero", {"/dev/zero", "a character device"});
+  fs::remove(fifo);
+  fs::remove(d / "pipe.obj");
+  EXPECT_FALSE(has_files(d));
+  fs::remove_all(d);
+}
+
+TEST(Cli, LongOutputNamesWorkAndMissingFoldersAreReportedFirst) {
+  const fs::path d = temp_dir("names");
+  const fs::path out = d / (std::string(251, 'i') + ".png");  // 255 bytes, the longest legal name
+  const CliRun r = run_cli("render demo --device cpu -q --width 8 --height 8 -o " + out.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(out));
+  EXPECT_EQ(std::distance(fs::directory_iterator(d), fs::directory_iterator()), 1) << "a temporary file was left";
+  // the output folder is checked before the scene is even read
+  expect_refused("render " + (d / "no-such-scene.obj").string() + " -o " + (d / "missing" / "x.png").string(),
+                 {"missing", "cannot write"});
   fs::remove_all(d);
 }

@@ -2,10 +2,13 @@
 // temporary folder (every error names the file and, for line-based formats, the line) and on the
 // team's shared scenes.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
+#include <csignal>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -14,6 +17,8 @@
 #include <string>
 
 #include "cutrace/core/error.h"
+#include "cutrace/core/file_io.h"
+#include "cutrace/scene/camera.h"
 #include "cutrace/scene/loaders.h"
 #include "test_util.h"
 
@@ -471,6 +476,14 @@ std::string make_glb() {
          bytes(static_cast<uint32_t>(bin.size())) + std::string("BIN\0", 4) + bin;
 }
 
+/// The little-endian uint32 at byte `at` of `s`, and its replacement.
+uint32_t get_u32_at(const std::string& s, size_t at) {
+  uint32_t v;
+  std::memcpy(&v, s.data() + at, 4);
+  return v;
+}
+void set_u32_at(std::string* s, size_t at, uint32_t v) { std::memcpy(s->data() + at, &v, 4); }
+
 /// external.gltf with its buffer URI replaced by `uri`.
 std::string external_gltf_with_uri(const std::string& uri) {
   std::string text;
@@ -523,10 +536,10 @@ TEST_F(GltfLoader, HugeCountsAndLengthsAreErrorsNotAllocations) {
   std::string length = glb;  // the GLB header's total length beyond the data
   const uint32_t big = 0xFFFFFFF0u;
   std::memcpy(length.data() + 8, &big, 4);
-  expect_error([&] { load_gltf(write("length.glb", length)); }, {"length.glb", "glTF"});
+  expect_error([&] { load_gltf(write("length.glb", length)); }, {"length.glb", "GLB"});
   std::string chunk = glb;  // the JSON chunk's length beyond the data
   std::memcpy(chunk.data() + 12, &big, 4);
-  expect_error([&] { load_gltf(write("chunk.glb", chunk)); }, {"chunk.glb", "glTF"});
+  expect_error([&] { load_gltf(write("chunk.glb", chunk)); }, {"chunk.glb", "GLB"});
 }
 
 TEST_F(GltfLoader, BinaryGlbWithByteAndIntIndicesAndRotation) {
@@ -707,6 +720,188 @@ TEST_F(LoadSceneDispatch, ErrorsForUnknownExtensionMissingFileAndEmptyScene) {
   expect_error([&] { load_scene(write("empty.json", "{}")); }, {"empty.json", "scene has no geometry"});
   fs::create_directories(dir_ / "folder.ply");
   expect_error([&] { load_scene((dir_ / "folder.ply").string()); }, {"cannot open file", "folder.ply"});
+}
+
+// ---------------------------------------------------------------- hostile input
+
+class HostileInput : public TempDirTest {};
+
+TEST_F(HostileInput, PathsThatAreNotRegularFilesAreRefusedAtOnce) {
+  const std::string fifo = (dir_ / "pipe.obj").string();
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  // a FIFO without a writer would block open() and read() forever
+  expect_error([&] { load_scene(fifo); }, {"cannot open file: " + fifo, "not a regular file (a FIFO)"});
+  expect_error([&] { read_file_bytes(fifo); }, {fifo, "a FIFO"});
+  fs::create_symlink("/dev/zero", dir_ / "zero.ply");  // a device: reads without end
+  expect_error([&] { load_scene((dir_ / "zero.ply").string()); }, {"zero.ply", "not a regular file (a character device)"});
+  expect_error([&] { read_file_string("/dev/zero"); }, {"/dev/zero", "a character device"});
+  ASSERT_EQ(::mkfifo((dir_ / "pipe.mtl").c_str(), 0600), 0);
+  expect_error([&] { load_obj(write("fifo_mtl.obj", "mtllib pipe.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")); },
+               {"fifo_mtl.obj:1:", "mtllib", "pipe.mtl", "a FIFO"});
+  const std::string json = write("s.json", R"({"meshes": [{"path": "pipe.obj"}]})");
+  expect_error([&] { load_scene(json); }, {"s.json", "meshes[0]", "a FIFO"});
+}
+
+TEST_F(HostileInput, MaterialLibrariesOutsideTheSceneFolderAreRefused) {
+  write("outside.mtl", "newmtl red\nKd 1 0 0\n");
+  const std::string tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl red\nf 1 2 3\n";
+  expect_error([&] { load_obj(write("scene/up.obj", "mtllib ../outside.mtl\n" + tri)); },
+               {"up.obj:1:", "mtllib", "outside the scene folder"});
+  expect_error([&] { load_obj(write("scene/abs.obj", "mtllib " + (dir_ / "outside.mtl").string() + "\n" + tri)); },
+               {"abs.obj:1:", "outside the scene folder"});
+  fs::create_symlink(dir_ / "outside.mtl", dir_ / "scene" / "link.mtl");
+  expect_error([&] { load_obj(write("scene/link.obj", "mtllib link.mtl\n" + tri)); }, {"link.obj:1:", "outside the scene folder"});
+  write("scene/sub/inside.mtl", "newmtl red\nKd 1 0 0\n");
+  const Scene s = load_obj(write("scene/in.obj", "mtllib sub/inside.mtl\n" + tri));
+  EXPECT_EQ(material_named(s, "red").diffuse.x, 1.f);
+}
+
+/// A glTF whose "extras" nest `depth` arrays.
+std::string nested_gltf(size_t depth) {
+  return R"({"asset":{"version":"2.0"},"extras":)" + std::string(depth, '[') + std::string(depth, ']') + "}";
+}
+
+TEST_F(HostileInput, DeeplyNestedGltfJsonIsAnErrorNotAStackOverflow) {
+  EXPECT_EQ(load_gltf(write("ok.gltf", nested_gltf(100))).num_triangles(), 0u);
+  expect_error([&] { load_gltf(write("deep.gltf", nested_gltf(200000))); }, {"deep.gltf", "nested deeper than 128"});
+  expect_error([&] { load_gltf(write("objects.gltf", R"({"asset":{"version":"2.0"},"extras":)" +
+                                                         [] { std::string s; for (int i = 0; i < 100000; ++i) s += "{\"a\":"; return s; }() +
+                                                         "1" + std::string(100000, '}') + "}")); },
+               {"objects.gltf", "nested deeper"});
+  // brackets inside strings do not count
+  EXPECT_EQ(load_gltf(write("str.gltf", R"({"asset":{"version":"2.0","generator":")" + std::string(1000, '[') +
+                                            R"(\"["}})")).num_triangles(), 0u);
+  // the JSON chunk of a .glb is checked as well
+  std::string json = nested_gltf(5000);
+  while (json.size() % 4) json += ' ';
+  const std::string glb = "glTF" + bytes<uint32_t>(2) + bytes(static_cast<uint32_t>(20 + json.size())) +
+                          bytes(static_cast<uint32_t>(json.size())) + "JSON" + json;
+  expect_error([&] { load_gltf(write("deep.glb", glb)); }, {"deep.glb", "nested deeper than 128"});
+}
+
+TEST_F(HostileInput, DeeplyNestedJsonScenesAreAnError) {
+  const std::string deep = std::string(100000, '[') + std::string(100000, ']');
+  expect_error([&] { load_scene_json(write("deep.json", R"({"camera": )" + deep + "}")); }, {"deep.json:1:", "nested deeper"});
+  // brackets in strings and comments do not count; lines are counted through both
+  const std::string quiet = "{\n// " + std::string(300, '[') + "\n/* \" " + std::string(300, '{') + " */\n\"_" +
+                            std::string(300, '[') + "\": 1, \"demo\": true}";
+  EXPECT_EQ(load_scene_json(write("quiet.json", quiet)).num_spheres(), 2u);
+  expect_error([&] { check_json_depth("{\n/* x */\n\"a\": [[[\n]]]}", "lines.json", 3, true); }, {"lines.json:3:", "deeper than 3"});
+}
+
+TEST_F(HostileInput, GlbChunksMustTileTheFileExactly) {
+  const std::string glb = make_glb();
+  const size_t json_len = get_u32_at(glb, 12), bin_at = 20 + json_len;
+  std::string bin_past = glb;  // BIN chunk 8 bytes longer than the data: tinygltf alone reads past the end
+  set_u32_at(&bin_past, bin_at, get_u32_at(glb, bin_at) + 8);
+  expect_error([&] { load_gltf(write("past.glb", bin_past)); }, {"past.glb", "GLB", "chunk 1", "past the end"});
+  std::string total = glb;  // header length beyond the file
+  set_u32_at(&total, 8, static_cast<uint32_t>(glb.size() + 4));
+  expect_error([&] { load_gltf(write("total.glb", total)); }, {"total.glb", "GLB", "header says"});
+  std::string trailing = glb + std::string(4, '\0');  // 4 bytes after the last chunk: not a chunk
+  set_u32_at(&trailing, 8, static_cast<uint32_t>(trailing.size()));
+  expect_error([&] { load_gltf(write("trailing.glb", trailing)); }, {"trailing.glb", "chunk 2"});
+  std::string odd = glb;  // a JSON length that is not a multiple of 4
+  set_u32_at(&odd, 12, static_cast<uint32_t>(json_len - 1));
+  expect_error([&] { load_gltf(write("odd.glb", odd)); }, {"odd.glb", "GLB"});
+  expect_error([&] { load_gltf(write("short.glb", glb.substr(0, 16))); }, {"short.glb", "GLB"});
+  std::string v1 = glb;
+  set_u32_at(&v1, 4, 1);
+  expect_error([&] { load_gltf(write("v1.glb", v1)); }, {"v1.glb", "version 1"});
+}
+
+TEST_F(HostileInput, GltfInstancingIsLimited) {
+  constexpr uint32_t kTris = 8192;  // one mesh of kTris triangles, used by kTris + 1 nodes: 2^26 + kTris triangles
+  std::string bin;
+  for (uint32_t t = 0; t < kTris; ++t)
+    for (float v : {float(t), 0.f, 0.f, float(t) + 1.f, 0.f, 0.f, float(t), 1.f, 0.f}) bin += bytes(v);
+  write("mesh.bin", bin);
+  const auto gltf = [&](uint32_t nodes) {
+    std::string list, defs;
+    for (uint32_t n = 0; n < nodes; ++n) {
+      list += (n ? "," : "") + std::to_string(n);
+      defs += std::string(n ? "," : "") + R"({"mesh":0})";
+    }
+    return R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[)" + list + R"(]}],"nodes":[)" + defs +
+           R"(],"meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],"accessors":[{"bufferView":0,"componentType":5126,"type":"VEC3","count":)" +
+           std::to_string(3 * kTris) + R"(}],"bufferViews":[{"buffer":0,"byteLength":)" + std::to_string(bin.size()) +
+           R"(}],"buffers":[{"uri":"mesh.bin","byteLength":)" + std::to_string(bin.size()) + "}]}";
+  };
+  EXPECT_EQ(load_gltf(write("two.gltf", gltf(2))).num_triangles(), 2 * kTris);
+  expect_error([&] { load_gltf(write("many.gltf", gltf(kTris + 1))); },
+               {"many.gltf", "instancing", "mesh 0", "67108864"});
+}
+
+TEST_F(HostileInput, BoundsBeyondFloatAreASceneErrorNamingTheFile) {
+  for (const char* far : {"3e38", "2e19"}) {
+    const std::string obj = write("far.obj", "v -" + std::string(far) + " 0 0\nv " + far + " 0 0\nv 0 1 0\nf 1 2 3\n");
+    expect_error([&] { load_scene(obj); }, {"far.obj", "coordinates too far apart", "bounds"});
+  }
+  EXPECT_EQ(load_scene(write("near.obj", "v -1e18 0 0\nv 1e18 0 0\nv 0 1 0\nf 1 2 3\n")).num_triangles(), 1u);
+}
+
+TEST(SceneCounts, MoreThan32BitIndicesAreAnError) {
+  EXPECT_NO_THROW(check_scene_counts(UINT32_MAX - 1ull, UINT32_MAX - 2ull, 1));
+  expect_error([] { check_scene_counts(uint64_t(1) << 32, 1, 0); }, {"4294967296 vertices", "32-bit"});
+  expect_error([] { check_scene_counts(3, UINT32_MAX, 0); }, {"triangles", "32-bit"});
+  expect_error([] { check_scene_counts(3, UINT32_MAX - 2ull, 2); }, {"spheres", "32-bit"});
+}
+
+TEST(CameraProblem, NamesWhatIsDegenerate) {
+  Camera ok;
+  EXPECT_EQ(camera_problem(ok), "");
+  Camera c = ok;
+  c.target = c.eye;
+  EXPECT_EQ(camera_problem(c), "eye equals target");
+  c = ok;
+  c.up = Vec3f(0.f, 0.f, -3.f);  // along the view direction (0, 0, -1)
+  EXPECT_EQ(camera_problem(c), "up is parallel to the view direction");
+  c = ok;
+  c.vfov_deg = NAN;
+  EXPECT_NE(camera_problem(c).find("outside (0, 180)"), std::string::npos);
+  c = ok;
+  c.eye.x = INFINITY;
+  EXPECT_EQ(camera_problem(c), "eye is not finite");
+}
+
+// ---------------------------------------------------------------- file_io: temporary files
+
+class FileIo : public TempDirTest {};
+
+TEST_F(FileIo, TemporaryNamesAlwaysFitAndLongLegalNamesCanBeWritten) {
+  const std::string longest(255 - 4, 'n');  // NAME_MAX with ".png"
+  const std::string tmp = temp_file_name(longest + ".png", 255);
+  EXPECT_LE(tmp.size(), 255u);
+  EXPECT_EQ(tmp.rfind(".cutrace-", 0), 0u) << tmp;
+  EXPECT_EQ(temp_file_name("a.png", 255).rfind(".a.png.tmp.", 0), 0u);
+  EXPECT_NE(temp_file_name("a.png", 255), temp_file_name("a.png", 255)) << "a counter makes each name unique";
+  const std::string target = (dir_ / (longest + ".png")).string();
+  write_file_atomic(target, "data", 4);
+  EXPECT_EQ(read_file_string(target), "data");
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir_), fs::directory_iterator()), 1) << "no temporary file left";
+}
+
+TEST_F(FileIo, OutputPathsAreCheckedBeforeTheWork) {
+  expect_error([&] { check_output_path((dir_ / "missing" / "x.png").string()); }, {"x.png", "cannot write", "missing"});
+  write("file", "");
+  expect_error([&] { check_output_path((dir_ / "file" / "x.png").string()); }, {"not a folder"});
+  expect_error([&] { check_output_path(dir_.string()); }, {"is a folder"});
+  EXPECT_NO_THROW(check_output_path((dir_ / "x.png").string()));
+}
+
+TEST_F(FileIo, SignalsWhileWritingRemoveTheTemporaryFile) {
+  for (int sig : {SIGINT, SIGTERM}) {
+    EXPECT_EXIT(
+        {
+          install_temp_file_cleanup();
+          TempFile tmp((dir_ / "image.png").string());
+          tmp.write("partial", 7);
+          std::raise(sig);
+          std::_Exit(0);  // not reached: the signal's default action ends the process
+        },
+        ::testing::KilledBySignal(sig), "");
+    EXPECT_TRUE(fs::is_empty(dir_)) << "signal " << sig << " left " << fs::directory_iterator(dir_)->path();
+  }
 }
 
 TEST(DemoScene, RoomSpheresTorusCameraAndLight) {

@@ -38,6 +38,17 @@ Scene load_gltf_from_memory(std::string_view data, const std::string& name, cons
 Scene load_scene_json_from_memory(std::string_view data, const std::string& name, const std::string& folder);
 /// @}
 
+/// Nesting of arrays and objects the JSON files cutrace reads may have (glTF, JSON scenes, views
+/// files); real files stay below 20.
+constexpr size_t kMaxJsonDepth = 128;
+
+/// Throws Error("name:line: JSON nested deeper than N levels") when the JSON `text` nests arrays
+/// and objects deeper than `max_depth`: a scan of the bytes (strings, their escapes and, with
+/// `comments`, // and /* */ comments skipped) that neither recurses nor parses, for checking text
+/// before code that recurses over JSON values (tinygltf's conversion, nlohmann's copies) sees it.
+void check_json_depth(std::string_view text, const std::string& name, size_t max_depth = kMaxJsonDepth,
+                      bool comments = false);
+
 /// Dispatch on the extension: .obj .ply .gltf .glb .json; `demo` (no file) is the built-in scene.
 Scene load_scene(const std::string& path);
 /// The built-in demo: a Cornell-box-like room, a mirror sphere, a glass sphere and a triangle mesh
