@@ -111,10 +111,19 @@ std::string ArrayRef::device_str() const { return on_device ? "cuda:" + std::to_
 ArrayRef borrow_array(nb::handle obj, const char* what) {
   const bool has_dlpack = nb::hasattr(obj, "__dlpack__");
   if (!has_dlpack && nb::hasattr(obj, "__cuda_array_interface__")) return from_cuda_array_interface(obj, what);
-  nb::ndarray<> arr;
+  nb::ndarray<nb::ro> arr;
   if (!nb::try_cast(obj, arr, false)) {
-    if (has_dlpack) obj.attr("__dlpack__")();  // raises the producer's reason (e.g. a tensor requiring grad)
     const std::string type = nb::cast<std::string>(nb::str(obj.type().attr("__name__")));
+    if (has_dlpack) {
+      try {
+        obj.attr("__dlpack__")();  // the producer's reason (e.g. a tensor requiring grad)
+      } catch (nb::python_error& e) {
+        if (!e.matches(PyExc_BufferError)) throw;
+        throw nb::type_error((std::string(what) + ": this " + type + " cannot be exported as an array (" +
+                              nb::cast<std::string>(nb::str(e.value())) + ")")
+                                 .c_str());
+      }
+    }
     throw nb::type_error((std::string(what) + " must be an array (NumPy, PyTorch, CuPy, or any DLPack / "
                           "__cuda_array_interface__ object), got " + type)
                              .c_str());

@@ -23,7 +23,7 @@ struct ArrayRef {
   std::vector<int64_t> shape, strides;
   bool on_device = false;      ///< CUDA (or CUDA-managed) memory
   int device_id = 0;
-  std::optional<nb::ndarray<>> keep;  ///< the DLPack import, alive while the array is used
+  std::optional<nb::ndarray<nb::ro>> keep;  ///< the DLPack import (read-only: cutrace never writes inputs)
 
   size_t size() const;
   std::string shape_str() const;
@@ -35,8 +35,10 @@ struct ArrayRef {
   }
 };
 
-/// Borrows `obj` (DLPack, buffer protocol, or __cuda_array_interface__). TypeError when it is not
-/// an array; the producer's own error when it refuses export (e.g. a tensor that requires grad).
+/// Borrows `obj` (DLPack, buffer protocol, or __cuda_array_interface__), read-only: memory-mapped
+/// .npy files, np.broadcast_to views and arrays with flags.writeable=False are valid inputs.
+/// TypeError when it is not an array or its producer refuses to export it (e.g. a tensor that
+/// requires grad: the producer's reason, as a TypeError; never a BufferError).
 ArrayRef borrow_array(nb::handle obj, const char* what);
 
 /// Checks float32, shape (..., width) and the memory of `a` for a scene on `device` and returns

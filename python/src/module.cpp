@@ -8,6 +8,8 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
+#include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <mutex>
@@ -60,7 +62,15 @@ DeviceKind parse_device_arg(nb::handle device) {
 
 Vec3f vec3(const std::vector<float>& v, const char* what) {
   if (v.size() != 3) throw nb::value_error((std::string(what) + " must have 3 components").c_str());
+  if (!std::isfinite(v[0]) || !std::isfinite(v[1]) || !std::isfinite(v[2]))
+    throw nb::value_error((std::string(what) + " must be finite").c_str());
   return Vec3f(v[0], v[1], v[2]);
+}
+
+/// ValueError naming the arguments unless `cam` can make an image (camera_problem).
+void require_camera(const Camera& cam, const char* args) {
+  const std::string problem = camera_problem(cam);
+  if (!problem.empty()) throw nb::value_error(("camera (" + std::string(args) + "): " + problem).c_str());
 }
 
 std::vector<size_t> lead_shape(const ArrayRef& a) {
@@ -183,22 +193,22 @@ class RaycastingScene {
 
   nb::dict cast_rays(nb::handle rays, unsigned, bool cull, float tnear, float tfar, nb::handle stream) {
     Query q = prepare(rays, tnear, tfar, cull, stream);
-    ResultBlock block(BlockLayout(kClosestFields, q.rays.n).bytes, q.rays.on_device);
-    run(q, [&] { scene_.queries().cast_rays(q.rays, q.opt, block.data()); });
+    ResultBlock block = run_chunked(q, kClosestFields, [](QueryBackend& b, const RaysView& r, const QueryOptions& o,
+                                                          uint8_t* out) { b.cast_rays(r, o, out); });
     return as_dict(kClosestFields, result_arrays(block, kClosestFields, q.lead, q.rays.n, q.fw));
   }
 
   nb::object test_occlusions(nb::handle rays, float tnear, float tfar, unsigned, bool cull, nb::handle stream) {
     Query q = prepare(rays, tnear, tfar, cull, stream);
-    ResultBlock block(BlockLayout(kOcclusionFields, q.rays.n).bytes, q.rays.on_device);
-    run(q, [&] { scene_.queries().test_occlusions(q.rays, q.opt, block.data()); });
+    ResultBlock block = run_chunked(q, kOcclusionFields, [](QueryBackend& b, const RaysView& r, const QueryOptions& o,
+                                                            uint8_t* out) { b.test_occlusions(r, o, out); });
     return result_arrays(block, kOcclusionFields, q.lead, q.rays.n, q.fw)[0];
   }
 
   nb::object count_intersections(nb::handle rays, unsigned, bool cull, float tnear, float tfar, nb::handle stream) {
     Query q = prepare(rays, tnear, tfar, cull, stream);
-    ResultBlock block(BlockLayout(kCountFields, q.rays.n).bytes, q.rays.on_device);
-    run(q, [&] { scene_.queries().count_intersections(q.rays, q.opt, block.data()); });
+    ResultBlock block = run_chunked(q, kCountFields, [](QueryBackend& b, const RaysView& r, const QueryOptions& o,
+                                                        uint8_t* out) { b.count_intersections(r, o, out); });
     return result_arrays(block, kCountFields, q.lead, q.rays.n, q.fw)[0];
   }
 
@@ -273,6 +283,57 @@ class RaycastingScene {
     return q;
   }
 
+  /// Runs a query whose results are one record of `fields` per ray: allocates the result block
+  /// (after checking that it and the working memory of a chunk fit in memory together), then
+  /// traces host rays in chunks of about kChunkSeconds each, without the GIL, and checks for
+  /// signals between chunks, so Ctrl-C stops a long query within a second (KeyboardInterrupt).
+  /// Device rays are traced in one call. trace(backend, rays, options, block) runs one chunk.
+  template <size_t K, class F>
+  ResultBlock run_chunked(const Query& q, const Field (&fields)[K], F trace) {
+    const size_t n = q.rays.n;
+    const BlockLayout layout(fields, n);
+    size_t record = 0;  // bytes of one ray's results
+    for (const Field& f : fields) record += f.inner * dtype_size(f.dtype);
+    if (!q.rays.on_device)  // the block, one chunk's copy of it and the backend's scratch, together
+      require_host_memory("the query's results and working memory",
+                          layout.bytes + std::min(n, kMaxChunk) * (record + kScratchPerRay));
+    ResultBlock block(layout.bytes, q.rays.on_device);
+    {
+      nb::gil_scoped_release release;
+      std::lock_guard<std::mutex> lock(mutex_);  // the scene stays as it is between chunks
+      QueryBackend& backend = scene_.queries();
+      size_t chunk = kFirstChunk;
+      if (q.rays.on_device || n <= chunk) {
+        trace(backend, q.rays, q.opt, block.data());
+      } else {
+        std::vector<uint8_t> part;
+        for (size_t start = 0; start < n;) {
+          const size_t len = std::min(chunk, n - start);
+          RaysView view = q.rays;
+          view.data += int64_t(start) * q.rays.ray_stride;
+          view.n = len;
+          const BlockLayout part_layout(fields, len);
+          part.resize(part_layout.bytes);
+          const auto t0 = std::chrono::steady_clock::now();
+          trace(backend, view, q.opt, part.data());
+          const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          for (size_t k = 0; k < K; ++k) {
+            const size_t record = fields[k].inner * dtype_size(fields[k].dtype);
+            std::memcpy(block.data() + layout.offset[k] + start * record, part.data() + part_layout.offset[k], len * record);
+          }
+          start += len;
+          // aim at kChunkSeconds per chunk: at most doubling, within [kFirstChunk / 4, kMaxChunk]
+          const double scaled = s > 0.0 ? double(len) * kChunkSeconds / s : double(2 * len);
+          chunk = size_t(std::clamp(scaled, double(kFirstChunk / 4), double(std::min(2 * len, kMaxChunk))));
+          nb::gil_scoped_acquire acquire;
+          if (PyErr_CheckSignals() != 0) throw nb::python_error();
+        }
+      }
+    }
+    last_input_ = reinterpret_cast<uintptr_t>(q.rays.data);
+    return block;
+  }
+
   /// Runs f without the GIL, one query at a time per scene.
   template <class F>
   void run(const Query& q, F f) {
@@ -289,6 +350,12 @@ class RaycastingScene {
     std::lock_guard<std::mutex> lock(mutex_);
     return f();
   }
+
+  static constexpr size_t kFirstChunk = 1 << 12;  ///< rays of a query's first chunk
+  static constexpr size_t kMaxChunk = 1 << 22;    ///< rays of a chunk at most
+  static constexpr double kChunkSeconds = 0.1;    ///< the time a chunk aims at
+  /// Working memory of the CPU backend per ray of a chunk (cutrace rays, two hit arrays, counts).
+  static constexpr size_t kScratchPerRay = sizeof(Ray) + 2 * sizeof(Hit) + sizeof(uint32_t);
 
   std::mutex mutex_;
   GeometryScene scene_;
@@ -309,6 +376,11 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
                         std::optional<std::vector<float>> target, std::optional<std::vector<float>> up,
                         std::optional<float> fov, std::optional<std::vector<std::vector<float>>> lights,
                         const std::string& triangle, unsigned nthreads) {
+  if (width == 0 || height == 0) throw nb::value_error("width and height must be at least 1");
+  if (max_depth < 0 || max_depth > kMaxRenderDepth)
+    throw nb::value_error(("max_depth must be in 0.." + std::to_string(kMaxRenderDepth)).c_str());
+  if (fov && !(std::isfinite(*fov) && *fov > 0.f && *fov < 180.f))
+    throw nb::value_error("fov must be in (0, 180) degrees");
   Scene loaded;
   const Scene* scene;
   if (nb::isinstance<Scene>(scene_or_path)) {
@@ -317,9 +389,6 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
     loaded = load_path(fspath(scene_or_path));
     scene = &loaded;
   }
-  if (width == 0 || height == 0) throw nb::value_error("width and height must be at least 1");
-  if (max_depth < 0 || max_depth > kMaxRenderDepth)
-    throw nb::value_error(("max_depth must be in 0.." + std::to_string(kMaxRenderDepth)).c_str());
   RenderOptions opt;
   opt.width = width;
   opt.height = height;
@@ -334,10 +403,14 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
   if (target) cam.target = vec3(*target, "target");
   if (up) cam.up = vec3(*up, "up");
   if (fov) cam.vfov_deg = *fov;
+  require_camera(cam, "eye, target, up, fov");
   opt.camera = cam;
   if (lights) {
     for (const auto& l : *lights) {
       if (l.size() != 3 && l.size() != 4) throw nb::value_error("each light is (x, y, z) or (x, y, z, intensity)");
+      if (std::any_of(l.begin(), l.end(), [](float x) { return !std::isfinite(x); }))
+        throw nb::value_error("lights: position and intensity must be finite");
+      if (l.size() == 4 && l[3] < 0.f) throw nb::value_error("lights: intensity must not be negative");
       opt.lights.push_back({Vec3f(l[0], l[1], l[2]), Vec3f(l.size() == 4 ? l[3] : default_light_intensity(*scene))});
     }
   }
@@ -364,22 +437,23 @@ void write_image_array(nb::handle path, nb::handle image) {
 nb::object camera_rays(uint32_t width, uint32_t height, const std::vector<float>& eye, const std::vector<float>& target,
                        const std::vector<float>& up, float fov) {
   if (width == 0 || height == 0) throw nb::value_error("width and height must be at least 1");
+  if (uint64_t(width) * height > 0xFFFFFFFFull) throw nb::value_error("width * height: at most 2^32 - 1 rays");
   Camera cam;
   cam.eye = vec3(eye, "eye");
   cam.target = vec3(target, "target");
   cam.up = vec3(up, "up");
   cam.vfov_deg = fov;
+  require_camera(cam, "eye, target, up, fov");
   const CameraFrame fr = make_camera_frame(cam, width, height);
-  std::vector<float> rays(size_t(width) * height * 6);
+  const Field f[] = {{"rays", DType::Float32, 6}};
+  ResultBlock block(size_t(width) * height * 6 * sizeof(float), false);
+  float* rays = reinterpret_cast<float*>(block.data());
   for (uint32_t j = 0; j < height; ++j)
     for (uint32_t i = 0; i < width; ++i) {
       const Ray r = primary_ray(fr, i, j);
       float* o = &rays[(size_t(j) * width + i) * 6];
       o[0] = r.org.x, o[1] = r.org.y, o[2] = r.org.z, o[3] = r.dir.x, o[4] = r.dir.y, o[5] = r.dir.z;
     }
-  const Field f[] = {{"rays", DType::Float32, 6}};
-  ResultBlock block(rays.size() * sizeof(float), false);
-  std::memcpy(block.data(), rays.data(), rays.size() * sizeof(float));
   return result_arrays(block, f, {height, width}, size_t(width) * height, Framework::Other)[0];
 }
 
@@ -445,8 +519,11 @@ built on the first query (and rebuilt on the next query after more geometry is a
 
 Rays are float32 arrays of shape (..., 6): origin xyz, direction xyz (t is measured in units of
 the direction's length). They are read where they are, never copied or converted: NumPy, PyTorch,
-CuPy or any DLPack / __cuda_array_interface__ array; wrong dtype or shape raises TypeError /
-ValueError. Results have the rays' leading shape. Host rays give NumPy results (traced on the
+CuPy or any DLPack / __cuda_array_interface__ array, read-only ones included (np.broadcast_to, a
+memory-mapped .npy); wrong dtype or shape raises TypeError / ValueError, an array whose producer
+refuses to export it TypeError, results that cannot fit in memory MemoryError (before anything is
+allocated). cast_rays, test_occlusions and count_intersections trace host rays in chunks without
+the GIL: Ctrl-C stops them within a second (KeyboardInterrupt). Results have the rays' leading shape. Host rays give NumPy results (traced on the
 scene's device); CUDA rays (scene on "cuda") give results on the GPU, as PyTorch tensors for
 PyTorch input, CuPy arrays for CuPy input, else DLPack arrays, computed on the input's current
 stream (or ``stream=``) and finished when the call returns. Results own their memory and outlive

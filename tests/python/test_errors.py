@@ -115,3 +115,100 @@ def test_render_bad_arguments():
         cutrace.render("demo", 8, 8, device="cpu", max_depth=99)
     with pytest.raises(ValueError, match="3 components"):
         cutrace.render("demo", 8, 8, device="cpu", eye=[1, 2])
+
+
+# ---- hostile input (issue 12)
+
+
+def test_read_only_arrays_are_valid_input(scene, tmp_path):
+    expected = scene.cast_rays(RAY)["t_hit"]
+    frozen = RAY.copy()
+    frozen.flags.writeable = False
+    np.save(tmp_path / "rays.npy", np.repeat(RAY, 4, axis=0))
+    mapped = np.load(tmp_path / "rays.npy", mmap_mode="r")
+    for rays in (frozen, np.broadcast_to(RAY, (5, 6)), mapped):
+        assert not rays.flags.writeable
+        np.testing.assert_array_equal(scene.cast_rays(rays)["t_hit"], np.broadcast_to(expected, rays.shape[:-1]))
+        assert scene.test_occlusions(rays).all()
+        assert (scene.count_intersections(rays) == 1).all()
+        assert len(scene.list_intersections(rays)["t_hit"]) == rays.shape[0]
+    v, t = TRI_V.copy(), TRI_I.copy()
+    v.flags.writeable = t.flags.writeable = False
+    s = cutrace.RaycastingScene(device="cpu")
+    assert s.add_triangles(v, t) == 0
+    assert s.add_spheres(np.broadcast_to(np.float32(5), (2, 3)), 0.5) == 1
+
+
+def test_refused_exports_are_type_errors_not_buffer_errors(scene):
+    class Refuses:
+        def __dlpack__(self, *args, **kwargs):
+            raise BufferError("no export today")
+
+        def __dlpack_device__(self):
+            return (1, 0)
+
+    with pytest.raises(TypeError, match="no export today"):
+        scene.cast_rays(Refuses())
+
+
+def test_non_regular_files_are_refused_without_blocking(tmp_path):
+    fifo = tmp_path / "pipe.obj"
+    os.mkfifo(fifo)
+    with pytest.raises(ValueError, match="not a regular file"):
+        cutrace.load(fifo)
+    (tmp_path / "zero.ply").symlink_to("/dev/zero")
+    with pytest.raises(ValueError, match="character device"):
+        cutrace.load(tmp_path / "zero.ply")
+
+
+@pytest.mark.parametrize("bad", [
+    dict(eye=[0, 0, 0], target=[0, 0, 0]),                    # eye == target
+    dict(eye=[0, 0, 3], target=[0, 0, 0], up=[0, 0, 1]),      # up along the view direction
+    dict(eye=[0, 0, 3], target=[0, 0, 0], fov=float("nan")),
+    dict(eye=[0, 0, 3], target=[0, 0, 0], fov=0.0),
+    dict(eye=[0, float("inf"), 3], target=[0, 0, 0]),
+])
+def test_degenerate_cameras_are_value_errors(bad):
+    args = dict(up=[0, 1, 0], fov=45.0) | bad
+    with pytest.raises(ValueError, match="camera|finite"):
+        cutrace.camera_rays(8, 8, args["eye"], args["target"], args["up"], args["fov"])
+    with pytest.raises(ValueError, match="camera|finite|fov"):
+        cutrace.render("demo", 8, 8, device="cpu", **args)
+
+
+def test_non_finite_lights_are_value_errors():
+    for light in ([0, float("nan"), 0], [0, 1, 0, float("inf")], [0, 1, 0, -2]):
+        with pytest.raises(ValueError, match="lights"):
+            cutrace.render("demo", 8, 8, device="cpu", lights=[light])
+
+
+def test_ctrl_c_interrupts_a_long_cast_rays():
+    import signal
+    import threading
+    import time
+
+    ball = cutrace.icosphere([0, 0, 0], 1.0, 4)  # 5120 triangles, traced by brute force
+    s = cutrace.RaycastingScene(device="cpu", accel="brute")
+    s.add_triangles(ball)
+    rays = np.broadcast_to(np.array([0, 0, 3, 0, 0, -1], np.float32), (2_000_000, 6))  # minutes of work
+    timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+    t0 = time.monotonic()
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        s.cast_rays(rays)
+    elapsed = time.monotonic() - t0
+    timer.join()
+    assert elapsed < 0.5 + 1.0, f"cast_rays stopped {elapsed - 0.5:.2f} s after Ctrl-C"
+    # a chunked query (more than 4096 rays) answers as unchunked ones
+    rng = np.random.default_rng(7)
+    origins = rng.normal(size=(10000, 3)).astype(np.float32)
+    origins *= 3 / np.linalg.norm(origins, axis=1, keepdims=True)
+    few = np.concatenate([origins, rng.uniform(-1, 1, (10000, 3)).astype(np.float32) - origins], axis=1)
+    s = cutrace.RaycastingScene(device="cpu")  # the same ball, quick to trace
+    s.add_triangles(ball)
+    whole = s.cast_rays(few)
+    parts = [s.cast_rays(few[k:k + 2500]) for k in range(0, 10000, 2500)]
+    for key, value in whole.items():
+        np.testing.assert_array_equal(value, np.concatenate([p[key] for p in parts]), err_msg=key)
+    np.testing.assert_array_equal(s.count_intersections(few), np.concatenate([s.count_intersections(few[k:k + 2500]) for k in range(0, 10000, 2500)]))
+
