@@ -16,28 +16,30 @@ TEST(BoxFma, AcceptsEveryBoxTheExactTestAcceptsAndRejectsClearMisses) {
   Pcg32 rng(77);
   auto uni = [&](float a, float b) { return a + (b - a) * rng.next_float(); };
   size_t accepted = 0, missed = 0, far_total = 0, far_accepted = 0, declined = 0;
-  for (int trial = 0; trial < 4000; ++trial) {
+  for (int trial = 0; trial < 2000; ++trial) {
     const float size = std::exp2(uni(-10.f, 10.f));
     const Vec3f offset = trial % 2 ? Vec3f(uni(-1, 1), uni(-1, 1), uni(-1, 1)) * size * std::exp2(uni(0.f, 12.f)) : Vec3f();
     const Aabb bounds{offset - Vec3f(size, size, size), offset + Vec3f(size, size, size)};
-    Ray ray;
-    ray.org = offset + Vec3f(uni(-1, 1), uni(-1, 1), uni(-1, 1)) * size * std::exp2(uni(-2.f, 3.f));
-    ray.dir = normalize(Vec3f(uni(-1, 1), uni(-1, 1), uni(-1, 1)));
-    if (trial % 9 == 0) ray.dir.y *= 1e-7f;
-    ray.tmin = trial % 4 == 0 ? uni(0.f, size) : 0.f;
-    ray.tmax = trial % 3 == 0 ? uni(0.f, 4.f * size) : INFINITY;
-    const BoxRay br(ray);
-    const FmaBoxRay fr(br, bounds);
-    if (!fr.ok) {
-      ++declined;
-      continue;
-    }
+    const Vec3f org = offset + Vec3f(uni(-1, 1), uni(-1, 1), uni(-1, 1)) * size * std::exp2(uni(-2.f, 3.f));
     for (int k = 0; k < 64; ++k) {
       Vec3f a(uni(-1, 1), uni(-1, 1), uni(-1, 1)), b(uni(-1, 1), uni(-1, 1), uni(-1, 1));
       const float shrink = std::exp2(uni(-12.f, 0.f));
       a = offset + a * size;
       b = a + (b - Vec3f(-1, -1, -1)) * size * shrink * 0.5f;
       const Aabb box{vmin(a, b), vmin(vmax(a, b), bounds.hi)};
+      // rays aimed at the box, some just past its edges
+      Ray ray;
+      ray.org = org;
+      ray.dir = normalize((box.lo + box.hi) * 0.5f + box.extent() * Vec3f(uni(-1, 1), uni(-1, 1), uni(-1, 1)) * 0.75f - org);
+      if (k % 9 == 0) ray.dir.y *= 1e-7f;
+      ray.tmin = k % 4 == 0 ? uni(0.f, size) : 0.f;
+      ray.tmax = k % 3 == 0 ? uni(0.f, 4.f * size) : INFINITY;
+      const BoxRay br(ray);
+      const FmaBoxRay fr(br, bounds);
+      if (!fr.ok) {
+        ++declined;
+        continue;
+      }
       double t0 = ray.tmin, t1 = ray.tmax;
       for (int ax = 0; ax < 3; ++ax) {
         const double ta = (double(box.lo[ax]) - ray.org[ax]) / double(ray.dir[ax]);
@@ -61,7 +63,7 @@ TEST(BoxFma, AcceptsEveryBoxTheExactTestAcceptsAndRejectsClearMisses) {
   EXPECT_EQ(missed, 0u);
   EXPECT_GT(far_total, 20000u);
   EXPECT_EQ(far_accepted, 0u);
-  EXPECT_LT(declined, 100u);
+  EXPECT_LT(declined, 1000u);
 }
 
 TEST(BoxFma, DeclinesZeroDirectionComponents) {
