@@ -52,7 +52,7 @@ TEST(BoxFma, AcceptsEveryBoxTheExactTestAcceptsAndRejectsClearMisses) {
       if (t0 <= t1) {
         ++accepted;
         missed += !fast;
-        if (fast) EXPECT_LE(f0, t0 + 1e-30) << "near distance not lowered";
+        if (fast) EXPECT_LE(f0, t0) << "near distance not lowered: tmin " << ray.tmin << " dir " << ray.dir.x << "," << ray.dir.y << "," << ray.dir.z << " org " << ray.org.x << "," << ray.org.y << "," << ray.org.z << " box " << box.lo.x << "," << box.lo.y << "," << box.lo.z << " " << box.hi.x << "," << box.hi.y << "," << box.hi.z;
       } else if (t0 > t1 + 1e-3 * (std::fabs(t1) + size)) {
         ++far_total;
         far_accepted += fast;

@@ -78,7 +78,7 @@ struct FmaBoxRay {
     for (int a = 0; a < 3; ++a) {
       const float m = fmaxf(fabsf(bounds.lo[a]), fabsf(bounds.hi[a]));
       const float oi = -r.org[a] * r.inv[a];
-      const float pad = (m + fabsf(r.org[a])) * fabsf(r.inv[a]) * 1.1920928955078125e-07f;  // 8u = 2^-21
+      const float pad = (m + fabsf(r.org[a])) * fabsf(r.inv[a]) * 4.76837158203125e-07f;  // 8u = 2^-21
       ok = ok && pad <= 1e30f;  // false for inf and NaN; below it every distance stays finite
       no[a] = oi - pad;
       fo[a] = oi + pad;
