@@ -38,7 +38,7 @@ __global__ void __launch_bounds__(kTileX * kTileY) whitted_kernel(ShadingView sh
 
 Image render_cuda(const ShadingData& data, const CameraFrame& frame, const RenderOptions& opt,
                   RenderStats& stats) {
-  cuda::require_device();
+  const cuda::DeviceScope on(opt.trace.device_index);  // the render's device, the caller's restored after
   cuda::EventTimer setup_timer;
   setup_timer.start(nullptr);
   auto tris = cuda::to_device(data.tris, "triangles");

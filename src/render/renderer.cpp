@@ -5,6 +5,7 @@
 #include <chrono>
 #include <thread>
 
+#include "cutrace/builders/structure_file.h"
 #include "cutrace/core/error.h"
 #include "cutrace/trace/dispatch.h"
 #include "render/render_setup.h"
@@ -90,10 +91,17 @@ ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera
   *cam_out = cam;
   ShadingData d;
   d.tris = scene.packed_triangles();
-  if (opt.trace.accel != AccelKind::Brute && opt.trace.triangle != TriangleAlgo::Watertight)
+  const AccelKind kind = opt.structure ? opt.structure->kind : opt.trace.accel;
+  if (kind != AccelKind::Brute && opt.trace.triangle != TriangleAlgo::Watertight)
     throw Error(std::string("the ") + to_string(opt.trace.triangle) + " triangle test is available with --accel brute only; '" +
-                to_string(opt.trace.accel) + "' uses the watertight test");
-  d.accel = build_accel(opt.trace.accel, scene.packed_primitives(), opt.trace.build);
+                to_string(kind) + "' uses the watertight test");
+  if (opt.structure) {
+    check_structure_matches(*opt.structure, scene, "the given structure");
+    d.accel = *opt.structure;
+    d.accel.stats.build_ms = 0.0;  // nothing built for this render
+  } else {
+    d.accel = build_accel(opt.trace.accel, scene.packed_primitives(), opt.trace.build);
+  }
   d.spheres = scene.spheres;
   d.tri_material = scene.tri_material;
   if (scene.normals.size() == scene.indices.size()) d.normals = scene.normals;

@@ -12,6 +12,7 @@ bool cuda_available(std::string* reason) {
   if (reason) *reason = kNoCuda;
   return false;
 }
+int cuda_device_count() { return 0; }
 std::string cuda_device_description() { return std::string("no usable CUDA device (") + kNoCuda + ")"; }
 std::unique_ptr<Backend> make_cuda_backend(BuiltAccel, const TraceOptions&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);

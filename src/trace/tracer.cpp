@@ -5,6 +5,7 @@
 #include <fstream>
 #include <thread>
 
+#include "cutrace/builders/structure_file.h"
 #include "cutrace/core/error.h"
 #include "trace/backend.h"
 
@@ -50,9 +51,45 @@ std::string cpu_description(unsigned threads) {
 }
 
 DeviceKind parse_device(const std::string& s) {
-  if (s == "cpu") return DeviceKind::Cpu;
-  if (s == "cuda" || s == "gpu") return DeviceKind::Cuda;
-  throw Error("unknown device '" + s + "' (choose cpu or cuda)");
+  int index = 0;
+  return parse_device(s, &index);
+}
+
+DeviceKind parse_device(const std::string& s, int* index) {
+  const size_t colon = s.find(':');
+  const std::string name = s.substr(0, colon);
+  DeviceKind kind;
+  if (name == "cpu") kind = DeviceKind::Cpu;
+  else if (name == "cuda" || name == "gpu") kind = DeviceKind::Cuda;
+  else throw Error("unknown device '" + s + "' (choose cpu, cuda or cuda:N)");
+  *index = 0;
+  if (colon != std::string::npos) {
+    const std::string digits = s.substr(colon + 1);
+    if (digits.empty() || digits.size() > 4 || digits.find_first_not_of("0123456789") != std::string::npos)
+      throw Error("device '" + s + "': the index after ':' must be a number from 0 (e.g. cuda:1)");
+    *index = std::stoi(digits);
+  }
+  if (kind == DeviceKind::Cpu && *index != 0)
+    throw Error("device '" + s + "': the CPU is one device (cpu or cpu:0); its cores are set by the thread count");
+  return kind;
+}
+
+std::string device_string(DeviceKind d, int index) {
+  return d == DeviceKind::Cuda ? "cuda:" + std::to_string(index) : std::string("cpu");
+}
+
+void check_device(DeviceKind d, int index) {
+  if (d == DeviceKind::Cpu) {
+    if (index != 0) throw Error("device cpu:" + std::to_string(index) + " does not exist (the CPU is one device: cpu)");
+    return;
+  }
+  std::string why;
+  if (!cuda_available(&why))
+    throw Error("CUDA device requested but none is usable (" + device_string(d, index) + "): " + why);
+  const int n = cuda_device_count();
+  if (index < 0 || index >= n)
+    throw Error("device cuda:" + std::to_string(index) + " does not exist: this machine has " + std::to_string(n) +
+                " CUDA device" + (n == 1 ? "" : "s") + " (cuda:0" + (n > 1 ? " .. cuda:" + std::to_string(n - 1) : "") + ")");
 }
 TriangleAlgo parse_triangle_algo(const std::string& s) {
   if (s == "lecture" || s == "simple") return TriangleAlgo::Lecture;
@@ -86,10 +123,7 @@ void check_trace_options(const TraceOptions& opt) {
 
 Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
   check_trace_options(opt);
-  if (opt.device == DeviceKind::Cuda) {
-    std::string why;
-    if (!cuda_available(&why)) throw Error("CUDA device requested but none is usable: " + why);
-  }
+  check_device(opt.device, opt.device_index);
   if (builds_on_device(opt)) {
     backend_ = make_cuda_backend_built_on_device(scene.packed_primitives(), opt);
     return;
@@ -97,6 +131,22 @@ Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
   BuiltAccel built = build_accel(opt.accel, scene.packed_primitives(), opt.build);
   backend_ = opt.device == DeviceKind::Cuda ? make_cuda_backend(std::move(built), opt) : make_cpu_backend(std::move(built), opt);
 }
+
+Tracer::Tracer(BuiltAccel built, const TraceOptions& opt) : opt_(opt) {
+  opt_.accel = built.kind;
+  check_trace_options(opt_);
+  check_device(opt_.device, opt_.device_index);
+  backend_ = opt_.device == DeviceKind::Cuda ? make_cuda_backend(std::move(built), opt_) : make_cpu_backend(std::move(built), opt_);
+}
+
+std::unique_ptr<Tracer> Tracer::load(const std::string& path, const TraceOptions& opt, const Scene* scene) {
+  StructureFileInfo info;
+  BuiltAccel built = load_structure(path, scene, &info);
+  TraceOptions o = opt;
+  o.build.bvh_builder = info.builder;
+  return std::make_unique<Tracer>(std::move(built), o);
+}
+
 Tracer::~Tracer() = default;
 
 void Tracer::closest_hit(const Ray* rays, size_t n, Hit* hits, TraversalStats* stats) {

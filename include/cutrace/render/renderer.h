@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 
 #include "cutrace/render/image.h"
@@ -18,6 +19,10 @@ struct RenderOptions {
   TraceOptions trace;                ///< device, triangle test, CPU threads
   std::optional<Camera> camera;      ///< overrides the scene's camera
   std::vector<PointLight> lights;    ///< overrides the scene's lights when not empty
+  /// A structure built (or loaded, builders/structure_file.h) beforehand over this scene's
+  /// primitives: used instead of building trace.accel, so a sequence of frames builds once. Its
+  /// kind replaces trace.accel; the renderer checks that it holds the scene's primitives.
+  std::shared_ptr<const BuiltAccel> structure;
   /// Called with the fraction done (0..1) from the calling thread, at least at the end.
   std::function<void(double)> progress;
 };

@@ -44,6 +44,10 @@ enum class TraceKernel : uint8_t { Megakernel = 0, Persistent = 1, Wavefront = 2
 
 struct TraceOptions {
   DeviceKind device = DeviceKind::Cpu;
+  /// Which CUDA device (`cuda:N`); every call of a CUDA Tracer runs on it, setting it for the
+  /// call and restoring the caller's current device after, so Tracers on several devices can live
+  /// in one process. The CPU is one device: 0.
+  int device_index = 0;
   AccelKind accel = AccelKind::Brute;  ///< acceleration structure
   BuildOptions build;                  ///< its build parameters
   /// Ray–triangle test. The structures other than brute force use the watertight test; asking
@@ -65,6 +69,17 @@ TriangleAlgo parse_triangle_algo(const std::string& s);
 BruteMapping parse_mapping(const std::string& s);
 /// "megakernel", "persistent", "wavefront".
 TraceKernel parse_trace_kernel(const std::string& s);
+/// "cpu", "cpu:0", "cuda" (= "cuda:0"), "cuda:N", "gpu", "gpu:N": the kind and the index; throws
+/// cutrace::Error for anything else, a malformed or negative index, or a CPU index other than 0.
+/// (Whether cuda:N exists is checked where the device is used: check_device.)
+DeviceKind parse_device(const std::string& s, int* index);
+/// "cpu" or "cuda:N".
+std::string device_string(DeviceKind d, int index);
+/// Throws cutrace::Error unless device `index` of kind `d` exists: CUDA usable and
+/// 0 ≤ index < the number of CUDA devices, or index 0 for the CPU.
+void check_device(DeviceKind d, int index);
+/// Number of usable CUDA devices (0 without CUDA).
+int cuda_device_count();
 
 /// Throws cutrace::Error when the options do not go together: a triangle test other than the
 /// watertight one with a structure, --kernel other than megakernel with brute force, or the
@@ -105,6 +120,13 @@ class Tracer {
   /// Prepares `scene` for tracing on `opt.device` (uploads on CUDA). Throws cutrace::Error, or
   /// OutOfMemoryError with needed/free bytes.
   explicit Tracer(const Scene& scene, const TraceOptions& opt = {});
+  /// Traces a structure built beforehand (build_accel, load_structure) instead of building one;
+  /// its kind replaces opt.accel.
+  Tracer(BuiltAccel built, const TraceOptions& opt);
+  /// A Tracer over the structure saved in `path` (builders/structure_file.h; with `scene`, the file
+  /// must hold that scene's primitives). opt.accel and opt.build.bvh_builder are taken from the file.
+  /// Throws cutrace::Error naming the file for a bad or mismatched one.
+  static std::unique_ptr<Tracer> load(const std::string& path, const TraceOptions& opt = {}, const Scene* scene = nullptr);
   ~Tracer();
   Tracer(const Tracer&) = delete;
   Tracer& operator=(const Tracer&) = delete;

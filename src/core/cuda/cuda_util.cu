@@ -18,10 +18,22 @@ void check_launch(const char* what) {
   check(cudaGetLastError(), (std::string("launch of ") + what).c_str());
 }
 
-void require_device() {
-  std::string reason;
-  if (!cuda_available(&reason)) throw Error("CUDA device requested but none is usable: " + reason);
-  check(cudaSetDevice(0), "cudaSetDevice");
+void require_device(int index) { check_device(DeviceKind::Cuda, index); }
+
+int current_device() {
+  int d = 0;
+  check(cudaGetDevice(&d), "cudaGetDevice");
+  return d;
+}
+
+DeviceScope::DeviceScope(int index) {
+  require_device(index);
+  previous_ = current_device();
+  if (previous_ != index) check(cudaSetDevice(index), "cudaSetDevice");
+}
+DeviceScope::~DeviceScope() {
+  int now = -1;
+  if (cudaGetDevice(&now) == cudaSuccess && now != previous_) cudaSetDevice(previous_);
 }
 
 void* device_malloc(size_t bytes, const char* what) {
@@ -57,7 +69,7 @@ double EventTimer::stop(cudaStream_t s) {
 uint32_t resident_blocks(const void* kernel, int block) {
   int blocks_per_sm = 0, sms = 0;
   check(cudaOccupancyMaxActiveBlocksPerMultiprocessor(&blocks_per_sm, kernel, block, 0), "cudaOccupancyMaxActiveBlocksPerMultiprocessor");
-  check(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, 0), "cudaDeviceGetAttribute");
+  check(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, current_device()), "cudaDeviceGetAttribute");
   return uint32_t(std::max(1, blocks_per_sm) * std::max(1, sms));
 }
 
@@ -67,7 +79,7 @@ void describe_kernel(const void* kernel, int block, const char* name, KernelInfo
   int blocks_per_sm = 0;
   check(cudaOccupancyMaxActiveBlocksPerMultiprocessor(&blocks_per_sm, kernel, block, 0), "cudaOccupancyMaxActiveBlocksPerMultiprocessor");
   int max_threads_sm = 0;
-  check(cudaDeviceGetAttribute(&max_threads_sm, cudaDevAttrMaxThreadsPerMultiProcessor, 0), "cudaDeviceGetAttribute");
+  check(cudaDeviceGetAttribute(&max_threads_sm, cudaDevAttrMaxThreadsPerMultiProcessor, current_device()), "cudaDeviceGetAttribute");
   info->name = name;
   info->registers = attr.numRegs;
   info->local_bytes = attr.localSizeBytes;
@@ -93,6 +105,15 @@ bool cuda_available(std::string* reason) {
     return false;
   }
   return true;
+}
+
+int cuda_device_count() {
+  int n = 0;
+  if (cudaGetDeviceCount(&n) != cudaSuccess) {
+    cudaGetLastError();
+    return 0;
+  }
+  return n;
 }
 
 std::string cuda_device_description() {

@@ -16,8 +16,25 @@ namespace cutrace::cuda {
 void check(cudaError_t e, const char* what);
 /// Checks the launch (cudaGetLastError) of kernel `what`.
 void check_launch(const char* what);
-/// Throws cutrace::Error when no usable device exists; selects device 0 otherwise.
-void require_device();
+/// Throws cutrace::Error unless CUDA is usable and device `index` exists (check_device).
+void require_device(int index = 0);
+
+/// Makes device `index` current for a scope (after require_device(index)) and restores the
+/// caller's current device at its end: a Tracer or render call runs on its own device without
+/// changing the process's device for anyone else.
+class DeviceScope {
+ public:
+  explicit DeviceScope(int index);
+  ~DeviceScope();
+  DeviceScope(const DeviceScope&) = delete;
+  DeviceScope& operator=(const DeviceScope&) = delete;
+
+ private:
+  int previous_ = -1;
+};
+
+/// The current device (cudaGetDevice).
+int current_device();
 
 /// Device memory of `count` T, uninitialised. Allocation failure → OutOfMemoryError.
 template <class T>

@@ -1,5 +1,6 @@
 // CUDA backend: the built structure in device memory (one blob + the primitive records), host and
-// device entry points, kernel timing with events.
+// device entry points, kernel timing with events. Every entry point runs on the Tracer's own
+// device (opt.device_index) through a DeviceScope, so backends on several devices share a process.
 #include <algorithm>
 
 #include "builders/cuda/gpu_bvh_builder.h"
@@ -18,7 +19,7 @@ using cuda::DeviceBuffer;
 class CudaBackend final : public Backend {
  public:
   CudaBackend(BuiltAccel built, const TraceOptions& opt) : opt_(opt), built_(std::move(built)) {
-    cuda::require_device();
+    const cuda::DeviceScope on(opt_.device_index);
     prims_ = cuda::to_device(built_.prims, "primitives");
     blob_.allocate(built_.blob.size_bytes(), "acceleration structure");
     if (built_.blob.size_bytes()) blob_.upload(built_.blob.data(), built_.blob.size_bytes());
@@ -28,13 +29,30 @@ class CudaBackend final : public Backend {
   /// A structure built on the device (build/cuda/gpu_bvh_builder.h): its arrays are used in place.
   CudaBackend(cuda::DeviceBuiltAccel built, const TraceOptions& opt)
       : opt_(opt), built_(std::move(built.host)), prims_(std::move(built.prims)), blob_(std::move(built.blob)) {
+    const cuda::DeviceScope on(opt_.device_index);
     count_persistent_blocks();
+  }
+  /// Frees the device memory on the device it lives on (no throwing here: plain calls).
+  ~CudaBackend() override {
+    int previous = 0;
+    const bool switched = cudaGetDevice(&previous) == cudaSuccess && previous != opt_.device_index &&
+                          cudaSetDevice(opt_.device_index) == cudaSuccess;
+    prims_.release();
+    blob_.release();
+    d_rays_.release();
+    d_hits_.release();
+    d_occ_.release();
+    d_stats_.release();
+    counter_.release();
+    wavefront_ = cuda::WavefrontBuffers{};
+    if (switched) cudaSetDevice(previous);
   }
 
   void trace(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, TraversalStats* stats,
              TraceTiming& timing) override {
     if (n == 0) return;
     if (n > 0xFFFFFFFFull) throw Error("at most 2^32-1 rays per call");
+    const cuda::DeviceScope on(opt_.device_index);
     d_rays_.reserve(n, "rays");
     d_rays_.upload(rays, n);
     if (any_hit) d_occ_.reserve(n, "occlusion flags");
@@ -52,6 +70,7 @@ class CudaBackend final : public Backend {
                     void* stream, TraceTiming& timing) override {
     if (n == 0) return;
     if (n > 0xFFFFFFFFull) throw Error("at most 2^32-1 rays per call");
+    const cuda::DeviceScope on(opt_.device_index);
     const cudaStream_t s = static_cast<cudaStream_t>(stream);
     const cuda::LaunchArgs args{prims_.get(), uint32_t(built_.prims.size()), d_rays, uint32_t(n),
                                 any_hit ? nullptr : d_hits, any_hit ? d_occ : nullptr, d_stats, s, opt_.kernel, counter_.get(), built_.rebase};
@@ -63,6 +82,7 @@ class CudaBackend final : public Backend {
   }
 
   KernelInfo kernel_info(bool any_hit) const override {
+    const cuda::DeviceScope on(opt_.device_index);
     KernelInfo info;
     const cuda::LaunchArgs args{prims_.get(), uint32_t(built_.prims.size()), nullptr, 0, nullptr,
                                 any_hit ? reinterpret_cast<uint8_t*>(1) : nullptr, nullptr, nullptr,  // occ set: any-hit
@@ -77,7 +97,7 @@ class CudaBackend final : public Backend {
  private:
   void count_persistent_blocks() {
     int sms = 0;
-    cuda::check(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, 0), "cudaDeviceGetAttribute");
+    cuda::check(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, opt_.device_index), "cudaDeviceGetAttribute");
     persistent_blocks_ = uint32_t(sms) * 16u;
     counter_.allocate(1, "ray fetch counter");
   }
@@ -115,6 +135,7 @@ std::unique_ptr<Backend> make_cuda_backend(BuiltAccel built, const TraceOptions&
 }
 
 std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPrim> prims, const TraceOptions& opt) {
+  const cuda::DeviceScope on(opt.device_index);
   return std::make_unique<CudaBackend>(cuda::build_accel_on_device(opt.accel, std::move(prims), opt.build), opt);
 }
 
