@@ -28,7 +28,7 @@ target_link_libraries(cutrace_py_cuda PRIVATE cutrace_lib)
 set_target_properties(cutrace_py_cuda PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 nanobind_add_module(_cutrace NB_STATIC NOMINSIZE
-                    src/module.cpp src/arrays.cpp src/geometry_scene.cpp src/cpu_queries.cpp)
+                    src/module.cpp src/arrays.cpp src/geometry_scene.cpp src/cpu_queries.cpp src/structures.cpp)
 target_include_directories(_cutrace PRIVATE ${PROJECT_SOURCE_DIR}/src)
 # Debian's libz.a is not position-independent: the module takes zlib from the shared library,
 # listed before the static one cutrace_lib brings along, so that archive adds nothing.

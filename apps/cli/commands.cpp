@@ -57,6 +57,13 @@ DeviceKind resolve_device(const std::string& s) {
   return parse_device(s);
 }
 
+DeviceKind resolve_device(const std::string& s, int* index) {
+  *index = 0;
+  const DeviceKind d = s == "auto" ? resolve_device(s) : parse_device(s, index);
+  check_device(d, *index);
+  return d;
+}
+
 bool has_binary_bvh(AccelKind k) { return k == AccelKind::Bvh || k == AccelKind::BvhStackless || k == AccelKind::Cwbvh; }
 
 }  // namespace cutrace

@@ -1,6 +1,6 @@
 #pragma once
 // The subcommands of the `cutrace` tool, one source file each (render.cpp, info.cpp, bench.cpp,
-// trace.cpp), and the helpers they share (commands.cpp). main.cpp only dispatches.
+// trace.cpp, build.cpp), and the helpers they share (commands.cpp). main.cpp only dispatches.
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <functional>
@@ -27,6 +27,8 @@ Command add_info_command(CLI::App& app);
 Command add_bench_command(CLI::App& app);
 /// `cutrace trace SCENE --rays R -o HITS` (trace.cpp).
 Command add_trace_command(CLI::App& app);
+/// `cutrace build SCENE -o STRUCTURE` (build.cpp).
+Command add_build_command(CLI::App& app);
 
 using Clock = std::chrono::steady_clock;
 
@@ -36,6 +38,9 @@ double ms_since(Clock::time_point t0);
 std::vector<float> parse_floats(const std::string& s, const char* option, size_t min_n, size_t max_n);
 /// cpu, cuda, or auto (cuda when a GPU is usable).
 DeviceKind resolve_device(const std::string& s);
+/// cpu, cpu:0, cuda, cuda:N, or auto (cuda:0 when a GPU is usable): the kind, its index in *index;
+/// throws cutrace::Error unless the device exists (check_device).
+DeviceKind resolve_device(const std::string& s, int* index);
 /// A CLI11 check that the option's value is a finite number in [lo, hi] (an end excluded when
 /// `open_lo` / `open_hi`): refuses NaN, infinities and, for counts, "-3" before CLI11 converts it
 /// to an unsigned type (where it would wrap). CLI11 names the option in its message.

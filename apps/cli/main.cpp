@@ -1,5 +1,5 @@
-// cutrace — the command-line front end: render | info | bench | trace. Each command lives in its own
-// file (render.cpp, info.cpp, bench.cpp, trace.cpp); this file parses and dispatches, and maps
+// cutrace — the command-line front end: render | info | bench | trace | build. Each command lives in its own
+// file (render.cpp, info.cpp, bench.cpp, trace.cpp, build.cpp); this file parses and dispatches, and maps
 // errors to exit codes (1 bad input, 2 bad command line, 3 out of memory).
 #include <CLI/CLI.hpp>
 #include <cstdio>
@@ -19,7 +19,8 @@ int main(int argc, char** argv) {
   app.failure_message([](const CLI::App*, const CLI::Error& e) {
     return std::string("cutrace: error: ") + e.what() + "\nRun with --help for more information.\n";
   });
-  const Command commands[] = {add_render_command(app), add_info_command(app), add_bench_command(app), add_trace_command(app)};
+  const Command commands[] = {add_render_command(app), add_info_command(app), add_bench_command(app), add_trace_command(app),
+                              add_build_command(app)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

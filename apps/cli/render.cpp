@@ -2,10 +2,14 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <memory>
 
 #include "commands.h"
+#include "frames.h"
 #include "views.h"
+#include "cutrace/builders/structure_file.h"
 #include "cutrace/core/error.h"
 #include "cutrace/core/file_io.h"
 #include "cutrace/render/renderer.h"
@@ -18,6 +22,7 @@ namespace {
 /// The options of `cutrace render`, as parsed.
 struct RenderCommand {
   std::string scene, out, device = "auto", camera, up, view, tri = "watertight", accel = "bvh", builder = "sah";
+  std::string structure, frames, shard;  ///< --structure FILE, --frames CAMERAS.json, --shard I/N | auto[/N]
   uint32_t width = 640, height = 480;
   int depth = 5;
   float fov = 0.f, grid_lambda = BuildOptions{}.grid_density;
@@ -51,14 +56,71 @@ struct ProgressBar {
   }
 };
 
+/// --frames: every frame of the camera path that `shard` owns and that is not on disk yet, each
+/// with the options in `opt` (its camera and, without --light, its light replaced), the structure
+/// built or loaded once for all of them.
+int render_frames(const RenderCommand& c, const Scene& scene, RenderOptions opt, const std::vector<FrameCamera>& cams,
+                  const Shard& shard, double load_ms) {
+  double build_ms = 0.0;  // 0 with --structure
+  if (!opt.structure) {
+    opt.structure = std::make_shared<const BuiltAccel>(build_accel(opt.trace.accel, scene.packed_primitives(), opt.trace.build));
+    build_ms = opt.structure->stats.build_ms;
+  }
+  const std::vector<PointLight> lights = opt.lights;
+  std::vector<size_t> todo;
+  size_t owned = 0;
+  for (size_t i = shard.index; i < cams.size(); i += shard.count, ++owned)
+    if (!std::filesystem::exists(frame_path(c.out, i))) todo.push_back(i);  // written atomically: there = complete
+  ProgressBar bar;
+  double render_ms = 0.0;
+  uint64_t rays = 0;
+  for (size_t k = 0; k < todo.size(); ++k) {
+    const std::string path = frame_path(c.out, todo[k]);
+    const std::filesystem::path folder = std::filesystem::path(path).parent_path();
+    if (!folder.empty()) std::filesystem::create_directories(folder);
+    opt.camera = cams[todo[k]].cam;
+    opt.lights = lights;
+    if (opt.lights.empty() && cams[todo[k]].light)
+      opt.lights.push_back({*cams[todo[k]].light, Vec3f(default_light_intensity(scene))});
+    RenderStats st;
+    write_image(path, render(scene, opt, &st));
+    render_ms += st.render_ms;
+    rays += st.rays;
+    if (!c.quiet) bar(double(k + 1) / double(todo.size()));
+  }
+  if (!c.quiet)
+    std::fprintf(stderr,
+                 "cutrace: %s: %zu frames in %s, shard %u/%u owns %zu: %zu rendered, %zu already there | device %s, "
+                 "accel %s | %ux%u\n  load %.1f ms, build %.1f ms, render %.1f ms, %llu rays -> %s\n",
+                 c.scene.c_str(), cams.size(), c.frames.c_str(), shard.index, shard.count, owned, todo.size(),
+                 owned - todo.size(), device_string(opt.trace.device, opt.trace.device_index).c_str(),
+                 to_string(opt.structure->kind), c.width, c.height, load_ms, build_ms, render_ms,
+                 static_cast<unsigned long long>(rays), c.out.c_str());
+  return 0;
+}
+
 int run_render(const RenderCommand& c) {
   if (!is_supported_image_path(c.out)) throw Error("output '" + c.out + "': unknown image format (use .png or .exr)");
-  check_output_path(c.out);  // before the work, not after it
+  const bool frames = !c.frames.empty();
+  if (!c.shard.empty() && !frames) throw Error("--shard needs --frames (the camera path whose frames are shared out)");
+  if (frames && (!c.camera.empty() || !c.view.empty() || !c.up.empty() || c.fov > 0.f))
+    throw Error("--frames gives every frame its camera: drop --camera, --view, --up and --fov");
+  // checked before the scene is loaded: fail fast
+  const std::vector<FrameCamera> cams = frames ? read_cameras(c.frames) : std::vector<FrameCamera>{};
+  const Shard shard = c.shard.empty() ? Shard{} : parse_shard(c.shard, [](const char* v) { return std::getenv(v); });
+  if (frames) {
+    const std::string first = frame_path(c.out, shard.index);  // also checks the pattern
+    const std::filesystem::path folder = std::filesystem::path(first).parent_path();
+    if (!folder.empty()) std::filesystem::create_directories(folder);
+    check_output_path(first);
+  } else {
+    check_output_path(c.out);  // before the work, not after it
+  }
   RenderOptions opt;
   opt.width = c.width;
   opt.height = c.height;
   opt.max_depth = c.depth;
-  opt.trace.device = resolve_device(c.device);
+  opt.trace.device = resolve_device(c.device, &opt.trace.device_index);
   opt.trace.triangle = parse_triangle_algo(c.tri);
   opt.trace.accel = parse_accel(c.accel);
   opt.trace.build.bvh_builder = parse_bvh_builder(c.builder);
@@ -68,6 +130,7 @@ int run_render(const RenderCommand& c) {
   const auto t_load = Clock::now();
   const Scene scene = load_scene(c.scene);
   const double load_ms = ms_since(t_load);
+  if (!c.structure.empty()) opt.structure = std::make_shared<const BuiltAccel>(load_structure(c.structure, &scene));
   if (!c.view.empty()) apply_view(c.view, scene, opt);
   if (!c.camera.empty()) {
     const auto v = parse_floats(c.camera, "--camera", 6, 7);
@@ -95,6 +158,7 @@ int run_render(const RenderCommand& c) {
     if (v.size() == 4 && v[3] < 0.f) throw Error("--light: intensity " + l.substr(l.rfind(',') + 1) + " is negative");
     opt.lights.push_back({Vec3f(v[0], v[1], v[2]), Vec3f(v.size() == 4 ? v[3] : default_light_intensity(scene))});
   }
+  if (frames) return render_frames(c, scene, opt, cams, shard, load_ms);
   ProgressBar bar;
   if (!c.quiet) opt.progress = [&bar](double f) { bar(f); };
   RenderStats st;
@@ -108,8 +172,9 @@ int run_render(const RenderCommand& c) {
                  "cutrace: %s: %u triangles, %u spheres | device %s, accel %s, %s test | %ux%u, depth %d, %u lights\n"
                  "  load %.1f ms, build %.1f ms, setup %.1f ms, render %.1f ms, write %.1f ms\n"
                  "  %llu rays, %.2f Mrays/s -> %s\n",
-                 c.scene.c_str(), scene.num_triangles(), scene.num_spheres(), to_string(opt.trace.device),
-                 to_string(opt.trace.accel), to_string(opt.trace.triangle), c.width, c.height, c.depth, st.num_lights, load_ms,
+                 c.scene.c_str(), scene.num_triangles(), scene.num_spheres(),
+                 device_string(opt.trace.device, opt.trace.device_index).c_str(),
+                 to_string(opt.structure ? opt.structure->kind : opt.trace.accel), to_string(opt.trace.triangle), c.width, c.height, c.depth, st.num_lights, load_ms,
                  st.build_ms, st.setup_ms, st.render_ms, write_ms, static_cast<unsigned long long>(st.rays), mrays,
                  c.out.c_str());
   }
@@ -125,7 +190,7 @@ Command add_render_command(CLI::App& app) {
   cmd->add_option("-o,--output", c->out, "Output image: .png (8-bit sRGB) or .exr (linear float)")->required();
   cmd->add_option("--width", c->width, "Image width in pixels")->capture_default_str()->check(image_side_range());
   cmd->add_option("--height", c->height, "Image height in pixels")->capture_default_str()->check(image_side_range());
-  cmd->add_option("--device", c->device, "cpu, cuda, or auto (cuda when a GPU is usable)")->capture_default_str();
+  cmd->add_option("--device", c->device, "cpu, cuda, cuda:N, or auto (cuda:0 when a GPU is usable)")->capture_default_str();
   cmd->add_option("--max-depth", c->depth, "Reflection/refraction depth")->capture_default_str()->check(number_in(0, kMaxRenderDepth));
   cmd->add_option("--camera", c->camera, "eye and target: ex,ey,ez,tx,ty,tz[,vfov]");
   cmd->add_option("--up", c->up, "camera up vector: x,y,z");
@@ -138,6 +203,13 @@ Command add_render_command(CLI::App& app) {
   cmd->add_option("--builder", c->builder, "BVH builder for bvh, bvh-stackless, cwbvh: sah, lbvh, ploc")->capture_default_str();
   cmd->add_option("--grid-lambda", c->grid_lambda, "grid and hgrid: cells per primitive (the density λ)")->capture_default_str()->check(grid_lambda_range());
   cmd->add_option("--threads", c->threads, "CPU threads (0 = all)")->check(threads_range());
+  cmd->add_option("--structure", c->structure, "Structure saved by `cutrace build` for this scene (instead of building --accel)");
+  cmd->add_option("--frames", c->frames,
+                  "Camera path: a JSON array of {eye, target, vfov[, up][, light]}; -o is then a frame pattern such as "
+                  "'out/frame_%05d.exr', and frames already written are skipped");
+  cmd->add_option("--shard", c->shard,
+                  "With --frames: render frames I, I+N, I+2N, ... (I/N), or take I and N from SLURM_ARRAY_TASK_ID/"
+                  "_COUNT or JOB_COMPLETION_INDEX (auto, auto/N)");
   cmd->add_flag("-q,--quiet", c->quiet, "No progress bar or summary");
   return {cmd, [c] { return run_render(*c); }};
 }

@@ -16,6 +16,7 @@ namespace {
 /// The options of `cutrace trace`, as parsed.
 struct TraceCommand {
   std::string scene, rays, out, accel = "bvh", device = "auto", triangle = "watertight";
+  std::string structure;  ///< --structure FILE (cutrace build) instead of building --accel
   float grid_lambda = BuildOptions{}.grid_density;
   unsigned threads = 0;
   int runs = 1;
@@ -28,7 +29,7 @@ int run_trace(const TraceCommand& c) {
   const std::vector<Ray> rays = read_rays(c.rays);  // checked before the scene is loaded: fail fast
   check_output_path(c.out);
   TraceOptions opt;
-  opt.device = resolve_device(c.device);
+  opt.device = resolve_device(c.device, &opt.device_index);
   opt.accel = parse_accel(c.accel);
   opt.triangle = parse_triangle_algo(c.triangle);
   opt.build.threads = c.threads;
@@ -38,7 +39,9 @@ int run_trace(const TraceCommand& c) {
   const Scene scene = load_scene(c.scene);
   const double load_ms = ms_since(t_load);
   const auto t_build = Clock::now();
-  Tracer tracer(scene, opt);
+  const std::unique_ptr<Tracer> owned =
+      c.structure.empty() ? std::make_unique<Tracer>(scene, opt) : Tracer::load(c.structure, opt, &scene);
+  Tracer& tracer = *owned;
   const double build_ms = ms_since(t_build);
   const size_t n = rays.size();
   std::vector<Hit> hits(c.any_hit ? 0 : n);
@@ -65,7 +68,8 @@ int run_trace(const TraceCommand& c) {
   const double med = ms.empty() ? 0.0 : (ms.size() % 2 ? ms[ms.size() / 2] : 0.5 * (ms[ms.size() / 2 - 1] + ms[ms.size() / 2]));
   if (!c.quiet) {
     std::printf("cutrace trace: %s: %u triangles, %u spheres | device %s, accel %s, %s test, %s\n", c.scene.c_str(),
-                scene.num_triangles(), scene.num_spheres(), to_string(opt.device), to_string(opt.accel),
+                scene.num_triangles(), scene.num_spheres(), device_string(opt.device, opt.device_index).c_str(),
+                to_string(tracer.options().accel),
                 to_string(opt.triangle), c.any_hit ? "any hit" : "closest hit");
     std::printf("  rays %zu  %s %llu (%.2f%%)", n, c.any_hit ? "occluded" : "hits", static_cast<unsigned long long>(nhit),
                 n ? 100.0 * double(nhit) / double(n) : 0.0);
@@ -87,7 +91,8 @@ Command add_trace_command(CLI::App& app) {
       ->required();
   cmd->add_option("--accel", c->accel, "acceleration structure: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
       ->capture_default_str();
-  cmd->add_option("--device", c->device, "cpu, cuda, or auto (cuda when a GPU is usable)")->capture_default_str();
+  cmd->add_option("--device", c->device, "cpu, cuda, cuda:N, or auto (cuda:0 when a GPU is usable)")->capture_default_str();
+  cmd->add_option("--structure", c->structure, "Structure saved by `cutrace build` for this scene (instead of building --accel)");
   cmd->add_flag("--any-hit", c->any_hit, "Occlusion queries: write 1 (something in [tmin, tmax]) or 0 per ray");
   cmd->add_option("--triangle", c->triangle, "ray-triangle test (lecture and moller-trumbore with --accel brute)")
       ->capture_default_str();

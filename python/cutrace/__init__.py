@@ -11,14 +11,16 @@ result keys, dtypes and miss sentinels) on the CPU or, zero-copy, on the GPU::
     ans = scene.cast_rays(rays)                             # dict: t_hit, geometry_ids, ...
     depth = ans["t_hit"]                                    # (480, 640) float32, inf on a miss
 
-``load`` reads meshes and scene files as the command line does, ``render`` renders them, and
-``python -m cutrace`` is the command line itself.
+``load`` reads meshes and scene files as the command line does, ``render`` renders them,
+``Structure`` builds, saves and loads acceleration structures, ``cutrace.distributed`` spreads frames
+and ray batches over a Ray cluster, and ``python -m cutrace`` is the command line itself.
 """
 
 from ._cutrace import (
     OutOfMemoryError,
     RaycastingScene,
     Scene,
+    Structure,
     __version__,
     camera_rays,
     cuda_available,
@@ -33,6 +35,7 @@ __all__ = [
     "OutOfMemoryError",
     "RaycastingScene",
     "Scene",
+    "Structure",
     "__version__",
     "camera_rays",
     "cuda_available",

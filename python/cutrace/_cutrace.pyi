@@ -164,6 +164,30 @@ class RaycastingScene:
     @property
     def _last_input_ptr(self) -> int: ...
 
+class StructureHits(TypedDict):
+    t_hit: npt.NDArray[np.float32]
+    primitive_ids: npt.NDArray[np.uint32]
+    primitive_uvs: npt.NDArray[np.float32]
+
+class Structure:
+    """An acceleration structure built once over a Scene: saved/loaded (docs/structure_format.md),
+    traced on a device, passed to render(structure=...)."""
+    @staticmethod
+    def build(scene: Scene, accel: str = "bvh", builder: str = "sah", nthreads: int = 0) -> Structure: ...
+    @staticmethod
+    def load(path: PathLike, scene: Scene | None = None) -> Structure: ...
+    def save(self, path: PathLike) -> None: ...
+    def closest_hit(self, rays: ArrayLike, device: str = "cpu", nthreads: int = 0) -> StructureHits: ...
+    def any_hit(self, rays: ArrayLike, device: str = "cpu", nthreads: int = 0) -> npt.NDArray[np.uint8]: ...
+    @property
+    def accel(self) -> str: ...
+    @property
+    def builder(self) -> str: ...
+    @property
+    def num_primitives(self) -> int: ...
+    @property
+    def nbytes(self) -> int: ...
+
 def load(path: PathLike) -> Scene:
     """Loads OBJ (+MTL), PLY, glTF/GLB, a cutrace JSON scene, or 'demo', as the CLI does."""
 
@@ -185,6 +209,7 @@ def render(
     lights: Sequence[Sequence[float]] | None = None,
     triangle: str = "watertight",
     nthreads: int = 0,
+    structure: Structure | None = None,
 ) -> npt.NDArray[np.float32]:
     """Renders with the Whitted integrator: linear-RGB float32 (height, width, 3)."""
 

@@ -20,6 +20,7 @@
 #include "cutrace/scene/loaders.h"
 #include "cutrace/scene/procedural.h"
 #include "geometry_scene.h"
+#include "structures.h"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -308,7 +309,7 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
                         const std::string& accel, int max_depth, std::optional<std::vector<float>> eye,
                         std::optional<std::vector<float>> target, std::optional<std::vector<float>> up,
                         std::optional<float> fov, std::optional<std::vector<std::vector<float>>> lights,
-                        const std::string& triangle, unsigned nthreads) {
+                        const std::string& triangle, unsigned nthreads, const PyStructure* structure) {
   Scene loaded;
   const Scene* scene;
   if (nb::isinstance<Scene>(scene_or_path)) {
@@ -328,7 +329,8 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
   opt.trace.triangle = parse_or_value_error([&] { return parse_triangle_algo(triangle); });
   opt.trace.threads = nthreads;
   opt.trace.build.threads = nthreads;
-  opt.trace.device = parse_device_arg(device);
+  opt.trace.device = parse_device_index(nb::cast<std::string>(nb::str(device)), &opt.trace.device_index);
+  if (structure) opt.structure = structure->built;
   Camera cam = scene->camera ? *scene->camera : default_camera(*scene);
   if (eye) cam.eye = vec3(*eye, "eye");
   if (target) cam.target = vec3(*target, "target");
@@ -540,6 +542,7 @@ void register_module(nb::module_& m) {
         return "<cutrace.Scene: " + std::to_string(s.num_triangles()) + " triangles, " + std::to_string(s.num_spheres()) +
                " spheres, " + std::to_string(s.materials.size()) + " materials>";
       });
+  register_structures(m);
 
   const float inf = INFINITY;
   nb::class_<RaycastingScene>(m, "RaycastingScene", kRaycastingSceneDoc)
@@ -587,9 +590,12 @@ void register_module(nb::module_& m) {
   m.def("render", &render_scene, "scene"_a, "width"_a = 640, "height"_a = 480, nb::kw_only(), "device"_a = "auto",
         "accel"_a = "bvh", "max_depth"_a = 5, "eye"_a = nb::none(), "target"_a = nb::none(), "up"_a = nb::none(),
         "fov"_a = nb::none(), "lights"_a = nb::none(), "triangle"_a = "watertight", "nthreads"_a = 0,
+        "structure"_a = nb::none(),
         "Renders a Scene (or a file path) with the Whitted integrator, as `cutrace render` does: a linear-RGB "
         "float32 NumPy array (height, width, 3). The camera is the scene's (or one framing it), with eye, target, "
-        "up, fov (vertical, degrees) overriding; lights [(x, y, z[, intensity]), ...] replace the scene's.");
+        "up, fov (vertical, degrees) overriding; lights [(x, y, z[, intensity]), ...] replace the scene's. "
+        "device: cpu, cuda:N or auto. structure: a Structure over this scene's primitives, used instead of "
+        "building `accel`.");
   m.def("write_image", &write_image_array, "path"_a, "image"_a,
         "Writes a float32 (H, W, 3) linear-RGB image: .png (8-bit sRGB) or .exr (float), atomically.");
   m.def("camera_rays", &camera_rays, "width"_a, "height"_a, "eye"_a, "target"_a,

@@ -52,7 +52,9 @@ std::string cpu_description(unsigned threads) {
 
 DeviceKind parse_device(const std::string& s) {
   int index = 0;
-  return parse_device(s, &index);
+  const DeviceKind d = parse_device(s, &index);
+  if (index != 0) throw Error("device '" + s + "': no device index is taken here (cpu, cuda or cuda:0)");
+  return d;
 }
 
 DeviceKind parse_device(const std::string& s, int* index) {

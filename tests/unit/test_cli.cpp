@@ -17,36 +17,13 @@
 #include "cutrace/scene/loaders.h"
 #include "cutrace/trace/ray_io.h"
 #include "cutrace/trace/tracer.h"
+#include "cli_run.h"
 #include "test_util.h"
 #include <unistd.h>
 
 namespace fs = std::filesystem;
 
 namespace {
-
-struct CliRun {
-  int code;
-  std::string output;  // stdout + stderr
-};
-
-CliRun run_cli(const std::string& args) {
-  const std::string cmd = std::string(CUTRACE_CLI_PATH) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return {-1, "popen failed"};
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
-
-fs::path temp_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("cutrace_cli_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
 
 bool has_files(const fs::path& d) { return fs::directory_iterator(d) != fs::directory_iterator(); }
 

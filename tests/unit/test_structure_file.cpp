@@ -226,6 +226,9 @@ TEST(Devices, ParseNamesAndIndices) {
   for (const char* bad : {"cuda:", "cuda:x", "cuda:-1", "cuda:1x", "tpu:0", "cpu:1"})
     EXPECT_NE(error_of([&] { parse_device(bad, &index); }), "") << bad;
   EXPECT_NE(error_of([&] { parse_device("cpu:1", &index); }).find("the CPU is one device"), std::string::npos);
+  // the one-argument form (no index to return) refuses an index other than 0: never cuda:1 → cuda:0
+  EXPECT_EQ(parse_device("cuda:0"), DeviceKind::Cuda);
+  EXPECT_NE(error_of([] { parse_device("cuda:1"); }).find("no device index is taken here"), std::string::npos);
 }
 
 TEST(Devices, OutOfRangeDevicesAreRefused) {

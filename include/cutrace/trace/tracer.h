@@ -62,8 +62,9 @@ const char* to_string(DeviceKind d);
 const char* to_string(TriangleAlgo a);
 const char* to_string(BruteMapping m);
 const char* to_string(TraceKernel k);
-/// Parse "cpu"/"cuda", "lecture"/"moller-trumbore"/"watertight", "ray-per-thread"/
-/// "shared-triangles"/"ray-per-block"; throw cutrace::Error listing the choices otherwise.
+/// Parse "cpu"/"cuda" (also "cpu:0"/"cuda:0"; another index is an error: see the two-argument
+/// parse_device), "lecture"/"moller-trumbore"/"watertight", "ray-per-thread"/"shared-triangles"/
+/// "ray-per-block"; throw cutrace::Error listing the choices otherwise.
 DeviceKind parse_device(const std::string& s);
 TriangleAlgo parse_triangle_algo(const std::string& s);
 BruteMapping parse_mapping(const std::string& s);
