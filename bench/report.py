@@ -337,6 +337,30 @@ def analyses_section(recs):
 
 # ---- plots ----------------------------------------------------------------------------------
 
+def distributed_section(folder):
+    """Scaling of cutrace.distributed (bench/distributed_scaling.py; records in <results>/distributed/)."""
+    recs = load(os.path.join(folder, "distributed"))
+    if not recs:
+        return []
+    lines = ["## Distributed: frames/s and rays/s against Ray workers", "",
+             "`bench/distributed_scaling.py`: a local Ray cluster, workers of one CPU thread each (or one per GPU),",
+             "the scene loaded once per worker; `single_process` is the same work in one process without Ray, one",
+             "thread. `task_overhead` traces one ray per task: the time per task is Ray's round trip plus",
+             "cutrace's call. Each run's machine, commit and date are in its rows, with the machine's 1-minute load",
+             "average: on a shared machine (load far above its cores) rates vary by up to 2x from run to run, which",
+             "is larger than the difference between one process and one worker.", ""]
+    rows = []
+    for r in recs:
+        rate = r.get("rate")
+        extra = f"{r['ms_per_task']:.2f} ms/task" if "ms_per_task" in r else ""
+        rows.append([r["date"][:10], r["commit"], r["host"], f"{r['cores']}", r["device"], r["scene"], r["kind"],
+                     str(r["workers"]), str(r["items"]), f"{r['seconds']:.3f}",
+                     "" if rate is None else (f"{rate:.3g}"), extra, str(r.get("loadavg_1min", ""))])
+    lines += [table(rows, ["date", "commit", "host", "cores", "device", "scene", "kind", "workers", "items", "s",
+                          "items/s", "", "load"])]
+    return lines + [""]
+
+
 def save(fig, path, tight=True):
     if tight:
         fig.tight_layout()
@@ -522,6 +546,7 @@ def main():
     lines += analyses_section(recs)
     lines += peer_section(recs)
     lines += device_tables(recs)
+    lines += distributed_section(a.results)
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     tmp = a.out + ".tmp"
     with open(tmp, "w") as f:
