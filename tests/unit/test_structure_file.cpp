@@ -7,6 +7,7 @@
 #include <cstring>
 #include <filesystem>
 #include <unistd.h>
+#include <thread>
 #include <vector>
 
 #include "cutrace/builders/structure_file.h"
@@ -246,4 +247,26 @@ TEST(Devices, OutOfRangeDevicesAreRefused) {
   opt.device = DeviceKind::Cuda;
   opt.device_index = n;
   EXPECT_NE(error_of([&] { Tracer t(scene, opt); }), "");
+}
+
+TEST(Devices, SeveralTracersInOneProcessUsedFromSeveralThreadsAgree) {
+  // The CPU side of several devices per process: independent Tracers (built and loaded), each used
+  // from its own thread at the same time, answer as one Tracer used alone.
+  const Scene scene = small_scene();
+  const std::vector<Ray> rays = rays_at(scene, 4000);
+  TraceOptions opt;
+  opt.accel = AccelKind::Bvh;
+  opt.threads = 1;
+  Tracer alone(scene, opt);
+  std::vector<Hit> want(rays.size());
+  alone.closest_hit(rays.data(), rays.size(), want.data());
+  const std::vector<unsigned char> file = encode_structure(build_accel(AccelKind::Bvh, scene.packed_primitives()), BvhBuilder::Sah);
+  Tracer built(scene, opt), loaded(decode_structure(file, "mem", &scene), opt);
+  std::vector<Hit> a(rays.size()), b(rays.size());
+  std::thread ta([&] { for (int k = 0; k < 5; ++k) built.closest_hit(rays.data(), rays.size(), a.data()); });
+  std::thread tb([&] { for (int k = 0; k < 5; ++k) loaded.closest_hit(rays.data(), rays.size(), b.data()); });
+  ta.join();
+  tb.join();
+  EXPECT_EQ(0, std::memcmp(a.data(), want.data(), want.size() * sizeof(Hit)));
+  EXPECT_EQ(0, std::memcmp(b.data(), want.data(), want.size() * sizeof(Hit)));
 }
