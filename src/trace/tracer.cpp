@@ -63,7 +63,7 @@ DeviceKind parse_device(const std::string& s, int* index) {
   DeviceKind kind;
   if (name == "cpu") kind = DeviceKind::Cpu;
   else if (name == "cuda" || name == "gpu") kind = DeviceKind::Cuda;
-  else throw Error("unknown device '" + s + "' (choose cpu, cuda or cuda:N)");
+  else throw Error("unknown device '" + s + "' (choose cpu or cuda, or cuda:N for GPU N)");
   *index = 0;
   if (colon != std::string::npos) {
     const std::string digits = s.substr(colon + 1);
