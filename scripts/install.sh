@@ -30,9 +30,10 @@ if [ "${CUTRACE_SKIP_APT:-0}" != 1 ]; then
 fi
 
 # Python build and test dependencies, from PyPI: the package `cutrace` (python/) is built by the
-# same CMake build (scripts/test.sh) or by `pip install .`; matplotlib draws bench/report.py's plots
-if ! python3 -c "import nanobind, scikit_build_core, numpy, pytest, matplotlib" >/dev/null 2>&1; then
-  PIP_BREAK_SYSTEM_PACKAGES=1 PIP_ROOT_USER_ACTION=ignore python3 -m pip install --quiet nanobind scikit-build-core numpy pytest matplotlib
+# same CMake build (scripts/test.sh) or by `pip install .`; matplotlib draws bench/report.py's plots;
+# mitsuba (Mitsuba 3) is the independent renderer tests/python/test_render_mitsuba.py compares with
+if ! python3 -c "import nanobind, scikit_build_core, numpy, pytest, matplotlib, mitsuba" >/dev/null 2>&1; then
+  PIP_BREAK_SYSTEM_PACKAGES=1 PIP_ROOT_USER_ACTION=ignore python3 -m pip install --quiet nanobind scikit-build-core numpy pytest matplotlib mitsuba
 fi
 
 # nvcc is used when present (a CUDA toolkit on PATH or in /usr/local/cuda)

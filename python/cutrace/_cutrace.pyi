@@ -185,8 +185,16 @@ def render(
     lights: Sequence[Sequence[float]] | None = None,
     triangle: str = "watertight",
     nthreads: int = 0,
+    integrator: Literal["whitted", "path"] | str = "whitted",
+    spp: int = 0,
+    time: float = 0.0,
+    seed: int = 0,
+    aperture: float = 0.0,
+    focus_distance: float = 0.0,
+    env: PathLike | None = None,
+    env_intensity: float = 1.0,
 ) -> npt.NDArray[np.float32]:
-    """Renders with the Whitted integrator: linear-RGB float32 (height, width, 3)."""
+    """Renders with the Whitted integrator or the path tracer: linear-RGB float32 (height, width, 3)."""
 
 def write_image(path: PathLike, image: ArrayLike) -> None:
     """Writes a float32 (H, W, 3) linear-RGB image to .png (8-bit sRGB) or .exr, atomically."""

@@ -308,7 +308,9 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
                         const std::string& accel, int max_depth, std::optional<std::vector<float>> eye,
                         std::optional<std::vector<float>> target, std::optional<std::vector<float>> up,
                         std::optional<float> fov, std::optional<std::vector<std::vector<float>>> lights,
-                        const std::string& triangle, unsigned nthreads) {
+                        const std::string& triangle, unsigned nthreads, const std::string& integrator, uint32_t spp,
+                        double time_limit, uint32_t seed, float aperture, float focus_distance,
+                        std::optional<nb::handle> env, float env_intensity) {
   Scene loaded;
   const Scene* scene;
   if (nb::isinstance<Scene>(scene_or_path)) {
@@ -318,17 +320,24 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
     scene = &loaded;
   }
   if (width == 0 || height == 0) throw nb::value_error("width and height must be at least 1");
-  if (max_depth < 0 || max_depth > kMaxRenderDepth)
-    throw nb::value_error(("max_depth must be in 0.." + std::to_string(kMaxRenderDepth)).c_str());
   RenderOptions opt;
   opt.width = width;
   opt.height = height;
   opt.max_depth = max_depth;
+  opt.integrator = parse_or_value_error([&] { return parse_integrator(integrator); });
+  opt.spp = spp;
+  opt.time_limit_s = time_limit;
+  opt.seed = seed;
+  opt.aperture = aperture;
+  opt.focus_distance = focus_distance;
+  if (env && !env->is_none()) opt.env_map = fspath(*env);
+  opt.env_intensity = env_intensity;
   opt.trace.accel = parse_or_value_error([&] { return parse_accel(accel); });
   opt.trace.triangle = parse_or_value_error([&] { return parse_triangle_algo(triangle); });
   opt.trace.threads = nthreads;
   opt.trace.build.threads = nthreads;
   opt.trace.device = parse_device_arg(device);
+  parse_or_value_error([&] { check_render_options(opt); return 0; });
   Camera cam = scene->camera ? *scene->camera : default_camera(*scene);
   if (eye) cam.eye = vec3(*eye, "eye");
   if (target) cam.target = vec3(*target, "target");
@@ -587,9 +596,15 @@ void register_module(nb::module_& m) {
   m.def("render", &render_scene, "scene"_a, "width"_a = 640, "height"_a = 480, nb::kw_only(), "device"_a = "auto",
         "accel"_a = "bvh", "max_depth"_a = 5, "eye"_a = nb::none(), "target"_a = nb::none(), "up"_a = nb::none(),
         "fov"_a = nb::none(), "lights"_a = nb::none(), "triangle"_a = "watertight", "nthreads"_a = 0,
-        "Renders a Scene (or a file path) with the Whitted integrator, as `cutrace render` does: a linear-RGB "
-        "float32 NumPy array (height, width, 3). The camera is the scene's (or one framing it), with eye, target, "
-        "up, fov (vertical, degrees) overriding; lights [(x, y, z[, intensity]), ...] replace the scene's.");
+        "integrator"_a = "whitted", "spp"_a = 0, "time"_a = 0.0, "seed"_a = 0, "aperture"_a = 0.f,
+        "focus_distance"_a = 0.f, "env"_a = nb::none(), "env_intensity"_a = 1.f,
+        "Renders a Scene (or a file path) as `cutrace render` does: a linear-RGB float32 NumPy array (height, "
+        "width, 3). integrator 'whitted' or 'path' (path tracing with next-event estimation and MIS); spp samples "
+        "per pixel (0: 1 for whitted, 64 for path); time: stop starting passes after this many seconds (0: none); "
+        "seed: the sampler's seed; aperture, focus_distance: thin-lens depth of field; env: an equirectangular "
+        ".hdr/.exr environment map (path) scaled by env_intensity. The camera is the scene's (or one framing it), "
+        "with eye, target, up, fov (vertical, degrees) overriding; lights [(x, y, z[, intensity]), ...] replace "
+        "the scene's. ValueError for bad options.");
   m.def("write_image", &write_image_array, "path"_a, "image"_a,
         "Writes a float32 (H, W, 3) linear-RGB image: .png (8-bit sRGB) or .exr (float), atomically.");
   m.def("camera_rays", &camera_rays, "width"_a, "height"_a, "eye"_a, "target"_a,

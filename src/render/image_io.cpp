@@ -176,4 +176,24 @@ Image read_exr(const std::string& path) {
   return img;
 }
 
+Image read_hdr(const std::string& path) {
+  const std::vector<unsigned char> bytes = read_file_bytes(path);
+  if (bytes.size() > static_cast<size_t>(INT_MAX)) fail(path, "file too large");
+  if (!stbi_is_hdr_from_memory(bytes.data(), static_cast<int>(bytes.size()))) fail(path, "not a Radiance HDR file");
+  int w = 0, h = 0, channels = 0;
+  float* data = stbi_loadf_from_memory(bytes.data(), static_cast<int>(bytes.size()), &w, &h, &channels, 3);
+  if (!data) fail(path, std::string("cannot decode HDR: ") + stbi_failure_reason());
+  Image img(static_cast<uint32_t>(w), static_cast<uint32_t>(h));
+  for (size_t i = 0; i < img.pixels.size(); ++i) img.pixels[i] = Vec3f(data[3 * i], data[3 * i + 1], data[3 * i + 2]);
+  stbi_image_free(data);
+  return img;
+}
+
+Image read_environment(const std::string& path) {
+  const std::string ext = lower_extension(path);
+  if (ext == ".hdr") return read_hdr(path);
+  if (ext == ".exr") return read_exr(path);
+  fail(path, "unknown environment map format (use .hdr or .exr)");
+}
+
 }  // namespace cutrace

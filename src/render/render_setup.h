@@ -5,7 +5,7 @@
 #include "cutrace/render/renderer.h"
 #include "cutrace/builders/builder.h"
 #include "cutrace/geometry/primitive.h"
-#include "cutrace/render/whitted.h"
+#include "cutrace/render/path.h"
 #include "cutrace/trace/dispatch.h"
 
 namespace cutrace {
@@ -21,8 +21,23 @@ struct ShadingData {
   std::vector<PointLight> lights;
   Vec3f ambient, background;
   float surface_epsilon = 0.f;
+  // path tracer lights (empty for Whitted)
+  std::vector<RenderLight> render_lights;
+  std::vector<AliasEntry> alias;
+  std::vector<float> tri_area_pdf;     // per triangle, or empty when no triangle emits
+  std::vector<Vec3f> env_texels;       // environment map, or empty
+  std::vector<float> env_marginal, env_conditional, env_rows;
+  LightView light_template;            // scalars of the light view (pointers unset)
   ShadingView view() const;
+  /// The light view over the host arrays.
+  LightView light_view() const;
 };
+
+/// The pixel parameters of a render with the host arrays (the CUDA path swaps in device pointers).
+PixelParams make_pixel_params(const ShadingData& data, const CameraFrame& frame, const RenderOptions& opt);
+
+/// Passes of a progressive render: 1, 1, 2, 4, … samples per pixel, the last cut to `spp`.
+uint32_t next_pass_samples(uint32_t done, uint32_t spp);
 
 /// Calls fn(AccelTag<Accel>{}, AlgoTag<A>{}) for the structure and triangle test a render uses:
 /// every test with brute force, the watertight test with the other structures.
@@ -37,11 +52,17 @@ void dispatch_render_tracer(const BuiltAccel& accel, TriangleAlgo algo, Fn&& fn)
   });
 }
 
+/// Samples per pixel the options ask for (resolving 0 to the integrator's default).
+uint32_t resolved_spp(const RenderOptions& opt);
+
 /// Validates options, resolves camera and lights, gathers the arrays.
 ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera* cam_out);
 
-/// GPU path (render_cuda.cu); throws cutrace::Error when CUDA is not usable.
-Image render_cuda(const ShadingData& data, const CameraFrame& frame,
-                  const RenderOptions& opt, RenderStats& stats);
+/// GPU path (render_cuda.cu): renders `spp` samples per pixel (fewer when the time limit stops it;
+/// stats.spp says how many) into the per-pixel sums (AOV sums when `aov`); throws cutrace::Error
+/// when CUDA is not usable.
+void render_cuda(const ShadingData& data, const PixelParams& params, const RenderOptions& opt, uint32_t spp, bool aov,
+                 std::vector<Vec3f>& sum, std::vector<Vec3f>& albedo, std::vector<Vec3f>& normal,
+                 std::vector<float>& depth, std::vector<uint32_t>& depth_hits, RenderStats& stats);
 
 }  // namespace cutrace

@@ -1,7 +1,10 @@
-// Renderer entry point and the CPU path: the shared Whitted integrator over all cores.
+// Renderer entry point and the CPU path: progressive passes of the shared per-sample function
+// (Whitted or path tracing) over all cores; the path tracer's lights and environment.
 #include "cutrace/render/renderer.h"
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <chrono>
 #include <thread>
 
@@ -27,32 +30,220 @@ struct HostTrace {
   bool occluded(const Ray& r) const { return trace_ray<Accel, A, true, false>(view, prims, rebase, r, nullptr).valid(); }
 };
 
-Image render_cpu(const ShadingData& data, const CameraFrame& frame,
-                 const RenderOptions& opt, RenderStats& stats) {
-  Image img(frame.width, frame.height);
-  const ShadingView view = data.view();
+/// Per-pixel accumulators of a progressive render.
+struct Accumulators {
+  std::vector<Vec3f> sum, albedo, normal;
+  std::vector<float> depth;
+  std::vector<uint32_t> depth_hits;
+};
+
+template <class Trace>
+void accumulate_pixel(const PixelParams& P, const Trace& tr, uint32_t x, uint32_t y, uint32_t s0, uint32_t s1, bool aov,
+                      Accumulators& acc, uint32_t* count) {
+  const size_t idx = size_t(y) * P.frame.width + x;
+  for (uint32_t k = s0; k < s1; ++k) {
+    PathAov a;
+    acc.sum[idx] += pixel_sample(P, tr, x, y, k, count, aov ? &a : nullptr);
+    if (aov) {
+      acc.albedo[idx] += a.albedo;
+      acc.normal[idx] += a.normal;
+      if (isfinite(a.depth)) {
+        acc.depth[idx] += a.depth;
+        ++acc.depth_hits[idx];
+      }
+    }
+  }
+}
+
+void render_cpu(const ShadingData& data, const PixelParams& P, const RenderOptions& opt, uint32_t spp, bool aov,
+                Accumulators& acc, RenderStats& stats) {
+  const uint32_t width = P.frame.width, height = P.frame.height;
   std::atomic<uint64_t> rays{0};
-  std::atomic<uint32_t> rows_done{0};
   const auto caller = std::this_thread::get_id();
   const auto t0 = Clock::now();
+  uint32_t done = 0;
   dispatch_render_tracer(data.accel, opt.trace.triangle, [&](auto accel_tag, auto algo_tag) {
     using Accel = typename decltype(accel_tag)::type;
     const HostTrace<Accel, decltype(algo_tag)::value> tracer{
         data.accel.view_as<typename Accel::View>(data.accel.blob.data()), data.accel.prims.data(), data.accel.rebase};
-    parallel_for(frame.height, 1, opt.trace.threads, [&](size_t y0, size_t y1) {
-      for (size_t y = y0; y < y1; ++y) {
-        uint32_t count = 0;
-        for (uint32_t x = 0; x < frame.width; ++x)
-          img.at(x, uint32_t(y)) = whitted_radiance(view, tracer, primary_ray(frame, x, uint32_t(y)), opt.max_depth, &count);
-        rays += count;
-        const uint32_t done = ++rows_done;
-        if (opt.progress && std::this_thread::get_id() == caller) opt.progress(double(done) / frame.height);
-      }
-    });
+    while (done < spp) {
+      const uint32_t n = next_pass_samples(done, spp);
+      std::atomic<uint32_t> rows_done{0};
+      parallel_for(height, 1, opt.trace.threads, [&](size_t y0, size_t y1) {
+        for (size_t y = y0; y < y1; ++y) {
+          uint32_t count = 0;
+          for (uint32_t x = 0; x < width; ++x) accumulate_pixel(P, tracer, x, uint32_t(y), done, done + n, aov, acc, &count);
+          rays += count;
+          const uint32_t r = ++rows_done;
+          if (opt.progress && std::this_thread::get_id() == caller)
+            opt.progress((double(done) + double(n) * r / height) / spp);
+        }
+      });
+      done += n;
+      if (opt.time_limit_s > 0.0 && ms_since(t0) >= opt.time_limit_s * 1e3) break;
+    }
   });
   stats.render_ms = ms_since(t0);
   stats.rays = rays.load();
-  return img;
+  stats.spp = done;
+}
+
+/// Power of a light as its selection weight (luminance of the emitted flux; a directional light's
+/// through a disk of the scene's bounding radius).
+float light_power(const RenderLight& l, float scene_radius) {
+  if (l.kind == LightKind::Triangle) return kPi * l.area * luminance(l.radiance);
+  if (l.kind == LightKind::Point) return 4.f * kPi * luminance(l.radiance);
+  if (l.kind == LightKind::Directional) return kPi * scene_radius * scene_radius * luminance(l.radiance);
+  return 2.f * kPi * (1.f - 0.5f * (l.cos_inner + l.cos_outer)) * luminance(l.radiance);
+}
+
+/// Vose's alias method: O(n) table whose entries each hold two outcomes.
+std::vector<AliasEntry> build_alias_table(const std::vector<float>& weights) {
+  const size_t n = weights.size();
+  double total = 0.0;
+  for (float w : weights) total += w;
+  std::vector<AliasEntry> table(n);
+  std::vector<double> scaled(n);
+  std::vector<uint32_t> small, large;
+  for (size_t i = 0; i < n; ++i) {
+    table[i].pmf = float(weights[i] / total);
+    scaled[i] = weights[i] / total * double(n);
+    (scaled[i] < 1.0 ? small : large).push_back(uint32_t(i));
+  }
+  while (!small.empty() && !large.empty()) {
+    const uint32_t s = small.back(), l = large.back();
+    small.pop_back();
+    table[s].prob = float(scaled[s]);
+    table[s].alias = l;
+    scaled[l] -= 1.0 - scaled[s];
+    if (scaled[l] < 1.0) {
+      large.pop_back();
+      small.push_back(l);
+    }
+  }
+  for (uint32_t i : large) table[i] = AliasEntry{1.f, i, table[i].pmf};
+  for (uint32_t i : small) table[i] = AliasEntry{1.f, i, table[i].pmf};  // rounding leftovers
+  return table;
+}
+
+/// Environment map CDFs: texel weight = luminance × sin θ of its row centre.
+void build_environment(const std::string& path, float intensity, ShadingData& d) {
+  const Image env = read_environment(path);
+  const uint32_t w = env.width, h = env.height;
+  d.env_texels = env.pixels;
+  for (const Vec3f& t : d.env_texels)
+    if (!is_finite(t) || min_component(t) < 0.f) throw Error(path + ": environment map has negative or non-finite texels");
+  d.env_conditional.assign(size_t(h) * (w + 1), 0.f);
+  d.env_rows.assign(h, 0.f);
+  d.env_marginal.assign(h + 1, 0.f);
+  double total = 0.0;
+  std::vector<double> row_sum(h);
+  for (uint32_t y = 0; y < h; ++y) {
+    const double st = std::sin((y + 0.5) / h * double(kPi));
+    double acc = 0.0;
+    std::vector<double> c(w + 1, 0.0);
+    for (uint32_t x = 0; x < w; ++x) {
+      acc += luminance(d.env_texels[size_t(y) * w + x]) * st;
+      c[x + 1] = acc;
+    }
+    float* cdf = d.env_conditional.data() + size_t(y) * (w + 1);
+    for (uint32_t x = 0; x <= w; ++x) cdf[x] = acc > 0.0 ? float(c[x] / acc) : float(x) / float(w);
+    cdf[w] = 1.f;
+    row_sum[y] = acc;
+    d.env_rows[y] = float(acc);
+    total += acc;
+  }
+  if (!(total > 0.0)) throw Error(path + ": environment map is black (nothing to light the scene with)");
+  double acc = 0.0;
+  for (uint32_t y = 0; y < h; ++y) {
+    acc += row_sum[y];
+    d.env_marginal[y + 1] = float(acc / total);
+  }
+  d.env_marginal[h] = 1.f;
+  d.light_template.env.width = w;
+  d.light_template.env.height = h;
+  d.light_template.env.total = float(total);
+  d.light_template.env_intensity = intensity;
+}
+
+/// The path tracer's lights: emissive triangles, point and spot lights, the environment.
+void build_path_lights(const Scene& scene, const RenderOptions& opt, const Camera& cam, ShadingData& d) {
+  std::vector<float> weights;
+  const uint32_t nt = scene.num_triangles();
+  for (uint32_t t = 0; t < nt; ++t) {
+    const Vec3f e = scene.materials[scene.tri_material[t]].emission;
+    if (!(max_component(e) > 0.f)) continue;
+    const PackedTriangle& tri = d.tris[t];
+    RenderLight l;
+    l.kind = LightKind::Triangle;
+    l.prim = t;
+    l.p = tri.v0;
+    l.e1 = tri.v1 - tri.v0;
+    l.e2 = tri.v2 - tri.v0;
+    const Vec3f c = cross(l.e1, l.e2);
+    l.area = 0.5f * length(c);
+    if (!(l.area > 0.f) || !isfinite(l.area)) continue;
+    l.n = normalize(c);
+    l.radiance = e;
+    d.render_lights.push_back(l);
+  }
+  const bool any_emitter = !d.render_lights.empty();
+  const bool env = !opt.env_map.empty() || max_component(scene.background) > 0.f;
+  std::vector<PointLight> points = !opt.lights.empty() ? opt.lights : scene.lights;
+  if (points.empty() && scene.spot_lights.empty() && opt.spot_lights.empty() && scene.directional_lights.empty() &&
+      !any_emitter && !env)
+    points = default_lights(scene, cam);
+  for (const PointLight& p : points) {
+    RenderLight l;
+    l.kind = LightKind::Point;
+    l.p = p.position;
+    l.radiance = p.intensity;
+    d.render_lights.push_back(l);
+  }
+  std::vector<SpotLight> spots = scene.spot_lights;
+  spots.insert(spots.end(), opt.spot_lights.begin(), opt.spot_lights.end());
+  for (const SpotLight& s : spots) {
+    if (!(length(s.direction) > 0.f) || !(s.outer_deg > 0.f && s.outer_deg <= 180.f) || !(s.inner_deg >= 0.f && s.inner_deg <= s.outer_deg))
+      throw Error("spot light: direction must be non-zero and 0 <= inner <= outer <= 180 degrees");
+    RenderLight l;
+    l.kind = LightKind::Spot;
+    l.p = s.position;
+    l.n = normalize(s.direction);
+    l.radiance = s.intensity;
+    l.cos_outer = std::cos(s.outer_deg * kPi / 180.f);
+    l.cos_inner = std::cos(s.inner_deg * kPi / 180.f);
+    if (l.cos_inner <= l.cos_outer) l.cos_inner = l.cos_outer + 1e-6f;
+    d.render_lights.push_back(l);
+  }
+  for (const DirectionalLight& dl : scene.directional_lights) {
+    if (!(length(dl.direction) > 0.f)) throw Error("directional light: direction must be non-zero");
+    RenderLight l;
+    l.kind = LightKind::Directional;
+    l.n = normalize(dl.direction);
+    l.radiance = dl.irradiance;
+    d.render_lights.push_back(l);
+  }
+  const float radius = 0.5f * length(scene.bounds().extent());
+  for (const RenderLight& l : d.render_lights) weights.push_back(light_power(l, radius));
+  double total = 0.0;
+  for (float w : weights) total += w;
+  if (!d.render_lights.empty() && !(total > 0.0)) throw Error("every light of the scene has zero power");
+  LightView& L = d.light_template;
+  L.env_radiance = scene.background;
+  if (!opt.env_map.empty()) {
+    build_environment(opt.env_map, opt.env_intensity, d);
+    L.env_select = d.render_lights.empty() ? 1.f : 0.5f;
+  }
+  if (!d.render_lights.empty()) {
+    d.alias = build_alias_table(weights);
+    if (any_emitter) {
+      d.tri_area_pdf.assign(nt, 0.f);
+      for (size_t i = 0; i < d.render_lights.size(); ++i)
+        if (d.render_lights[i].kind == LightKind::Triangle)
+          d.tri_area_pdf[d.render_lights[i].prim] = d.alias[i].pmf * (1.f - L.env_select) / d.render_lights[i].area;
+    }
+  }
+  L.num_lights = static_cast<uint32_t>(d.render_lights.size());
 }
 
 }  // namespace
@@ -74,13 +265,71 @@ ShadingView ShadingData::view() const {
   return v;
 }
 
-ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera* cam_out) {
+LightView ShadingData::light_view() const {
+  LightView L = light_template;
+  L.lights = render_lights.data();
+  L.alias = alias.data();
+  L.tri_area_pdf = tri_area_pdf.empty() ? nullptr : tri_area_pdf.data();
+  if (!env_texels.empty()) {
+    L.env.texels = env_texels.data();
+    L.env.marginal = env_marginal.data();
+    L.env.conditional = env_conditional.data();
+    L.env.row_integral = env_rows.data();
+  }
+  return L;
+}
+
+PixelParams make_pixel_params(const ShadingData& data, const CameraFrame& frame, const RenderOptions& opt) {
+  PixelParams P;
+  P.shade = data.view();
+  P.lights = data.light_view();
+  P.frame = frame;
+  P.integrator = opt.integrator;
+  P.max_depth = opt.max_depth;
+  P.seed = opt.seed;
+  P.pixel_centre = opt.integrator == Integrator::Whitted && resolved_spp(opt) == 1;
+  return P;
+}
+
+uint32_t next_pass_samples(uint32_t done, uint32_t spp) {
+  const uint32_t want = done == 0 ? 1u : done;
+  return std::min(want, spp - done);
+}
+
+uint32_t resolved_spp(const RenderOptions& opt) {
+  if (opt.spp > 0) return opt.spp;
+  return opt.integrator == Integrator::Path ? 64u : 1u;
+}
+
+Integrator parse_integrator(const std::string& s) {
+  if (s == "whitted") return Integrator::Whitted;
+  if (s == "path") return Integrator::Path;
+  throw Error("unknown integrator '" + s + "' (choices: whitted, path)");
+}
+
+const char* to_string(Integrator i) { return i == Integrator::Path ? "path" : "whitted"; }
+
+void check_render_options(const RenderOptions& opt) {
   if (opt.width == 0 || opt.height == 0 || opt.width > 32768 || opt.height > 32768)
     throw Error("image size " + std::to_string(opt.width) + "x" + std::to_string(opt.height) +
                 " is out of range (1..32768 on each side)");
-  if (opt.max_depth < 0 || opt.max_depth > kMaxRenderDepth)
-    throw Error("max depth " + std::to_string(opt.max_depth) + " is out of range (0.." +
-                std::to_string(kMaxRenderDepth) + ")");
+  const int depth_limit = opt.integrator == Integrator::Path ? kMaxPathDepth : kMaxRenderDepth;
+  if (opt.max_depth < 0 || opt.max_depth > depth_limit)
+    throw Error("max_depth " + std::to_string(opt.max_depth) + " is out of range (0.." + std::to_string(depth_limit) +
+                " for the " + (opt.integrator == Integrator::Path ? "path" : "whitted") + " integrator)");
+  if (opt.spp > (1u << 24)) throw Error("spp " + std::to_string(opt.spp) + " is out of range (1..16777216)");
+  if (!(opt.time_limit_s >= 0.0) || !std::isfinite(opt.time_limit_s)) throw Error("time limit must be a finite number of seconds >= 0");
+  if (!(opt.aperture >= 0.f) || !std::isfinite(opt.aperture)) throw Error("aperture must be a finite radius >= 0");
+  if (!(opt.focus_distance >= 0.f) || !std::isfinite(opt.focus_distance)) throw Error("focus distance must be finite and >= 0");
+  if (!(opt.env_intensity >= 0.f) || !std::isfinite(opt.env_intensity)) throw Error("environment intensity must be finite and >= 0");
+  if (opt.integrator == Integrator::Whitted && (!opt.env_map.empty() || !opt.spot_lights.empty()))
+    throw Error("environment maps and spot lights need the path integrator (--integrator path)");
+  if (opt.integrator == Integrator::Whitted && (opt.aov_albedo || opt.aov_normal || opt.aov_depth))
+    throw Error("AOVs (albedo, normal, depth) need the path integrator (--integrator path)");
+}
+
+ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera* cam_out) {
+  check_render_options(opt);
   if (scene.num_primitives() == 0) throw Error("scene has no geometry");
   if (scene.materials.empty()) throw Error("scene has no materials");
   const Camera cam = opt.camera ? *opt.camera : (scene.camera ? *scene.camera : default_camera(scene));
@@ -99,10 +348,12 @@ ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera
   if (scene.normals.size() == scene.indices.size()) d.normals = scene.normals;
   d.sphere_material = scene.sphere_material;
   d.materials = scene.materials;
-  d.lights = !opt.lights.empty() ? opt.lights : (!scene.lights.empty() ? scene.lights : default_lights(scene, cam));
+  if (opt.integrator == Integrator::Whitted)
+    d.lights = !opt.lights.empty() ? opt.lights : (!scene.lights.empty() ? scene.lights : default_lights(scene, cam));
   d.ambient = scene.ambient;
   d.surface_epsilon = kSurfaceEpsilonRelative * length(scene.bounds().extent());
   d.background = scene.background;
+  if (opt.integrator == Integrator::Path) build_path_lights(scene, opt, cam, d);
   return d;
 }
 
@@ -112,12 +363,46 @@ Image render(const Scene& scene, const RenderOptions& opt, RenderStats* stats_ou
   Camera cam;
   const ShadingData data = prepare_shading(scene, opt, &cam);
   stats.camera = cam;
-  stats.num_lights = static_cast<uint32_t>(data.lights.size());
-  const CameraFrame frame = make_camera_frame(cam, opt.width, opt.height);
+  stats.num_lights = static_cast<uint32_t>(opt.integrator == Integrator::Path ? data.render_lights.size() : data.lights.size());
+  CameraFrame frame = make_camera_frame(cam, opt.width, opt.height);
+  frame.lens_radius = opt.aperture;
+  frame.focus_distance = opt.focus_distance > 0.f ? opt.focus_distance : length(cam.target - cam.eye);
+  const PixelParams params = make_pixel_params(data, frame, opt);
+  const uint32_t spp = resolved_spp(opt);
+  const bool aov = opt.aov_albedo || opt.aov_normal || opt.aov_depth;
+  const size_t npix = size_t(frame.width) * frame.height;
+  Accumulators acc;
+  acc.sum.assign(npix, Vec3f(0.f));
+  if (aov) {
+    acc.albedo.assign(npix, Vec3f(0.f));
+    acc.normal.assign(npix, Vec3f(0.f));
+    acc.depth.assign(npix, 0.f);
+    acc.depth_hits.assign(npix, 0u);
+  }
   stats.setup_ms = ms_since(t0);
   stats.build_ms = data.accel.stats.build_ms;
-  Image img = opt.trace.device == DeviceKind::Cuda ? render_cuda(data, frame, opt, stats)
-                                                    : render_cpu(data, frame, opt, stats);
+  if (opt.trace.device == DeviceKind::Cuda)
+    render_cuda(data, params, opt, spp, aov, acc.sum, acc.albedo, acc.normal, acc.depth, acc.depth_hits, stats);
+  else
+    render_cpu(data, params, opt, spp, aov, acc, stats);
+  Image img(frame.width, frame.height);
+  const float inv = stats.spp > 0 ? 1.f / float(stats.spp) : 0.f;
+  for (size_t i = 0; i < npix; ++i) img.pixels[i] = acc.sum[i] * inv;
+  if (aov) {
+    if (opt.aov_albedo) {
+      *opt.aov_albedo = Image(frame.width, frame.height);
+      for (size_t i = 0; i < npix; ++i) opt.aov_albedo->pixels[i] = acc.albedo[i] * inv;
+    }
+    if (opt.aov_normal) {
+      *opt.aov_normal = Image(frame.width, frame.height);
+      for (size_t i = 0; i < npix; ++i) opt.aov_normal->pixels[i] = acc.normal[i] * inv;
+    }
+    if (opt.aov_depth) {
+      opt.aov_depth->assign(npix, INFINITY);
+      for (size_t i = 0; i < npix; ++i)
+        if (acc.depth_hits[i]) (*opt.aov_depth)[i] = acc.depth[i] / float(acc.depth_hits[i]);
+    }
+  }
   if (opt.progress) opt.progress(1.0);
   if (stats_out) *stats_out = stats;
   return img;

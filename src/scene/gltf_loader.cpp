@@ -8,6 +8,7 @@
 #include <tiny_gltf.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 
 #include "cutrace/core/error.h"
@@ -93,21 +94,53 @@ class GltfReader {
     return v[static_cast<size_t>(i)];
   }
 
-  /// baseColorFactor → diffuse, emissiveFactor → emission; a smooth metal (metallic > 0.5,
-  /// roughness < 0.5) becomes a mirror of its base colour with diffuse scaled by 1 − metallic.
+  /// Number `key` of extension `ext` of `g`, or `fallback` when either is absent.
+  template <class Owner>
+  static double extension_number(const Owner& g, const char* ext, const char* key, double fallback) {
+    const auto it = g.extensions.find(ext);
+    if (it == g.extensions.end() || !it->second.IsObject() || !it->second.Has(key)) return fallback;
+    const tinygltf::Value& v = it->second.Get(key);
+    return v.IsNumber() ? v.GetNumberAsDouble() : fallback;
+  }
+
+  /// glTF metallic-roughness onto Material: diffuse = base colour × (1 − metallic); a metal
+  /// (metallic > 0.5) reflects its base colour with Schlick's Fresnel — a mirror when smooth
+  /// (roughness < 0.5, as Whitted can show it), else the specular lobe —, a dielectric reflects
+  /// F0 = 0.04; roughness = roughnessFactor (the path tracer's GGX α = r²; the Phong exponent
+  /// follows for Whitted); KHR_materials_transmission makes it glass tinted by the base colour,
+  /// with KHR_materials_ior's index (default 1.5); emissiveFactor × KHR_materials_emissive_strength
+  /// → emission.
   void add_materials() {
     for (size_t i = 0; i < model_.materials.size(); ++i) {
       const tinygltf::Material& g = model_.materials[i];
       const tinygltf::PbrMetallicRoughness& pbr = g.pbrMetallicRoughness;
       Material m;
+      Vec3f base(1.f);
       if (pbr.baseColorFactor.size() >= 3)
-        m.diffuse = Vec3f(float(pbr.baseColorFactor[0]), float(pbr.baseColorFactor[1]), float(pbr.baseColorFactor[2]));
-      if (g.emissiveFactor.size() == 3)
-        m.emission = Vec3f(float(g.emissiveFactor[0]), float(g.emissiveFactor[1]), float(g.emissiveFactor[2]));
-      if (pbr.metallicFactor > 0.5 && pbr.roughnessFactor < 0.5) {
-        m.mirror = m.diffuse;
-        m.diffuse = m.diffuse * float(1.0 - pbr.metallicFactor);
+        base = Vec3f(float(pbr.baseColorFactor[0]), float(pbr.baseColorFactor[1]), float(pbr.baseColorFactor[2]));
+      const float metallic = std::fmin(1.f, std::fmax(0.f, float(pbr.metallicFactor)));
+      const float rough = std::fmin(1.f, std::fmax(0.f, float(pbr.roughnessFactor)));
+      m.diffuse = base * (1.f - metallic);
+      m.roughness = rough;
+      const float alpha = std::fmax(rough * rough, 1e-3f);
+      m.shininess = std::fmin(1e4f, 2.f / (alpha * alpha) - 2.f);
+      if (metallic > 0.5f && rough < 0.5f) {
+        m.mirror = base;
+        m.fresnel_mirror = 1;
+      } else {
+        m.specular = metallic > 0.5f ? base : Vec3f(0.04f);
       }
+      const float transmission = float(extension_number(g, "KHR_materials_transmission", "transmissionFactor", 0.0));
+      if (transmission > 0.f) {
+        m.transmission = base * std::fmin(1.f, transmission);
+        m.ior = float(extension_number(g, "KHR_materials_ior", "ior", 1.5));
+        if (!(m.ior >= 1.f && m.ior < 10.f)) fail("material " + std::to_string(i) + ": KHR_materials_ior ior must be in [1, 10)");
+        m.mirror = Vec3f(0.f);
+        m.diffuse = Vec3f(0.f);
+      }
+      if (g.emissiveFactor.size() == 3)
+        m.emission = Vec3f(float(g.emissiveFactor[0]), float(g.emissiveFactor[1]), float(g.emissiveFactor[2])) *
+                     float(extension_number(g, "KHR_materials_emissive_strength", "emissiveStrength", 1.0));
       // names must be unique: an unnamed or repeated one gets its index
       std::string name = g.name.empty() ? "material" + std::to_string(i) : g.name;
       if (std::find(scene_.material_names.begin(), scene_.material_names.end(), name) != scene_.material_names.end())
@@ -143,7 +176,41 @@ class GltfReader {
       visited_[static_cast<size_t>(index)] = true;
       const detail::Affine world = above * local_transform(n);
       if (n.mesh >= 0) add_mesh(n.mesh, world);
+      const double light = extension_number(n, "KHR_lights_punctual", "light", -1.0);
+      if (light >= 0.0) add_light(static_cast<int>(light), world);
       for (auto c = n.children.rbegin(); c != n.children.rend(); ++c) stack.emplace_back(*c, world);
+    }
+  }
+
+  /// A KHR_lights_punctual light placed by its node: point and spot lights (intensity in candela
+  /// taken as radiant intensity, times the colour), directional lights (lux as irradiance). The
+  /// light looks down the node's −z axis.
+  void add_light(int index, const detail::Affine& xf) {
+    const tinygltf::Light& l = at(model_.lights, index, "KHR_lights_punctual light");
+    Vec3f colour(1.f);
+    if (l.color.size() == 3) colour = Vec3f(float(l.color[0]), float(l.color[1]), float(l.color[2]));
+    const Vec3f intensity = colour * float(l.intensity);
+    if (!is_finite(intensity) || min_component(intensity) < 0.f)
+      fail("KHR_lights_punctual light " + std::to_string(index) + ": colour and intensity must be finite and >= 0");
+    const Vec3f pos = xf.apply(Vec3f(0.f));
+    const Vec3f dir = xf.apply(Vec3f(0.f, 0.f, -1.f)) - pos;
+    if (l.type == "point") {
+      scene_.lights.push_back({pos, intensity});
+    } else if (l.type == "spot") {
+      SpotLight s;
+      s.position = pos;
+      s.direction = dir;
+      s.intensity = intensity;
+      s.inner_deg = float(l.spot.innerConeAngle * 180.0 / 3.14159265358979323846);
+      s.outer_deg = float(l.spot.outerConeAngle * 180.0 / 3.14159265358979323846);
+      if (!(length(dir) > 0.f) || !(s.outer_deg > 0.f && s.outer_deg <= 90.f) || !(s.inner_deg >= 0.f && s.inner_deg <= s.outer_deg))
+        fail("KHR_lights_punctual light " + std::to_string(index) + ": spot cone angles must satisfy 0 <= inner <= outer <= pi/2");
+      scene_.spot_lights.push_back(s);
+    } else if (l.type == "directional") {
+      if (!(length(dir) > 0.f)) fail("KHR_lights_punctual light " + std::to_string(index) + ": degenerate node transform");
+      scene_.directional_lights.push_back({normalize(dir), intensity});
+    } else {
+      fail("KHR_lights_punctual light " + std::to_string(index) + ": unknown type '" + l.type + "'");
     }
   }
 

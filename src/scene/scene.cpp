@@ -41,6 +41,8 @@ void Scene::append(const Scene& o) {
   spheres.insert(spheres.end(), o.spheres.begin(), o.spheres.end());
   for (uint32_t m : o.sphere_material) sphere_material.push_back(remap[m]);
   lights.insert(lights.end(), o.lights.begin(), o.lights.end());
+  spot_lights.insert(spot_lights.end(), o.spot_lights.begin(), o.spot_lights.end());
+  directional_lights.insert(directional_lights.end(), o.directional_lights.begin(), o.directional_lights.end());
   stats.nonfinite_vertices += o.stats.nonfinite_vertices;
   stats.dropped_triangles += o.stats.dropped_triangles;
   stats.degenerate_triangles += o.stats.degenerate_triangles;

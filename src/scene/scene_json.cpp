@@ -78,7 +78,8 @@ class JsonSceneReader {
     if (const json* j = member(root, "materials")) materials(*j, "materials");
     if (const json* j = member(root, "lights")) {
       scene_.lights.clear();
-      for_each(*j, "lights", [this](const json& l, const std::string& p) { scene_.lights.push_back(light(l, p)); });
+      scene_.spot_lights.clear();
+      for_each(*j, "lights", [this](const json& l, const std::string& p) { light(l, p); });
     }
     if (const json* j = member(root, "meshes"))
       for_each(*j, "meshes", [this](const json& m, const std::string& p) { mesh(m, p); });
@@ -168,14 +169,31 @@ class JsonSceneReader {
     return c;
   }
 
-  PointLight light(const json& j, const std::string& p) const {
-    check_keys(j, p, {"position", "intensity"});
+  /// A point light, or with "type": "spot" a spot light (direction, inner and outer half angles).
+  void light(const json& j, const std::string& p) {
+    check_keys(j, p, {"type", "position", "intensity", "direction", "inner", "outer"});
     const json* pos = member(j, "position");
     if (!pos) fail(p, "needs 'position'");
-    PointLight l;
-    l.position = vec3(*pos, p + ".position");
-    if (const json* i = member(j, "intensity")) l.intensity = color(*i, p + ".intensity");
-    return l;
+    const std::string type = member(j, "type") ? string(*member(j, "type"), p + ".type") : "point";
+    if (type != "point" && type != "spot") fail(p + ".type", "must be \"point\" or \"spot\"");
+    const Vec3f position = vec3(*pos, p + ".position");
+    const Vec3f intensity = member(j, "intensity") ? color(*member(j, "intensity"), p + ".intensity") : Vec3f(1.f);
+    if (type == "point") {
+      for (const char* k : {"direction", "inner", "outer"})
+        if (member(j, k)) fail(p + "." + k, "only spot lights have it");
+      scene_.lights.push_back({position, intensity});
+      return;
+    }
+    SpotLight l;
+    l.position = position;
+    l.intensity = intensity;
+    if (const json* d = member(j, "direction")) l.direction = vec3(*d, p + ".direction");
+    if (!(length(l.direction) > 0.f)) fail(p + ".direction", "must not be zero");
+    if (const json* v = member(j, "inner")) l.inner_deg = number(*v, p + ".inner");
+    if (const json* v = member(j, "outer")) l.outer_deg = number(*v, p + ".outer");
+    if (!(l.outer_deg > 0.f && l.outer_deg <= 180.f)) fail(p + ".outer", "must be in (0, 180] degrees");
+    if (!(l.inner_deg >= 0.f && l.inner_deg <= l.outer_deg)) fail(p + ".inner", "must be in [0, outer] degrees");
+    scene_.spot_lights.push_back(l);
   }
 
   /// Materials defined here replace those of the same name (from the demo, or from mesh files
@@ -191,7 +209,7 @@ class JsonSceneReader {
 
   Material material(const json& j, const std::string& p) const {
     check_keys(j, p,
-               {"diffuse", "specular", "shininess", "emission", "mirror", "transmission", "ior", "fresnel_mirror"});
+               {"diffuse", "specular", "shininess", "emission", "mirror", "transmission", "ior", "fresnel_mirror", "roughness"});
     Material m;
     if (const json* v = member(j, "diffuse")) m.diffuse = color(*v, p + ".diffuse");
     if (const json* v = member(j, "specular")) m.specular = color(*v, p + ".specular");
@@ -201,6 +219,10 @@ class JsonSceneReader {
     if (const json* v = member(j, "transmission")) m.transmission = color(*v, p + ".transmission");
     if (const json* v = member(j, "ior")) m.ior = number(*v, p + ".ior");
     if (const json* v = member(j, "fresnel_mirror")) m.fresnel_mirror = boolean(*v, p + ".fresnel_mirror") ? 1u : 0u;
+    if (const json* v = member(j, "roughness")) {
+      m.roughness = number(*v, p + ".roughness");
+      if (!(m.roughness >= 0.f && m.roughness <= 1.f)) fail(p + ".roughness", "must be in [0, 1]");
+    }
     return m;
   }
 

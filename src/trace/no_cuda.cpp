@@ -19,7 +19,8 @@ std::unique_ptr<Backend> make_cuda_backend(BuiltAccel, const TraceOptions&) {
 std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPrim>, const TraceOptions&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
-Image render_cuda(const ShadingData&, const CameraFrame&, const RenderOptions&, RenderStats&) {
+void render_cuda(const ShadingData&, const PixelParams&, const RenderOptions&, uint32_t, bool, std::vector<Vec3f>&,
+                 std::vector<Vec3f>&, std::vector<Vec3f>&, std::vector<float>&, std::vector<uint32_t>&, RenderStats&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
 

@@ -33,5 +33,10 @@ void write_image(const std::string& path, const Image& img);
 Image read_png(const std::string& path);
 /// Reads an RGB(A) EXR back as linear RGB.
 Image read_exr(const std::string& path);
+/// Reads a Radiance .hdr (RGBE) as linear RGB.
+Image read_hdr(const std::string& path);
+/// Reads an environment map by extension: .hdr (Radiance) or .exr; throws cutrace::Error for
+/// anything else or a file that does not decode.
+Image read_environment(const std::string& path);
 
 }  // namespace cutrace

@@ -1,12 +1,14 @@
 #pragma once
 /// \file renderer.h
-/// Renders a scene with the Whitted integrator on the CPU (all cores) or the GPU (host API).
+/// Renders a scene on the CPU (all cores) or the GPU (host API) with the Whitted integrator or the
+/// path tracer (render/path.h); both backends run the same per-sample function (pixel_sample).
 
 #include <cstdint>
 #include <functional>
 #include <optional>
 
 #include "cutrace/render/image.h"
+#include "cutrace/render/path.h"
 #include "cutrace/scene/scene.h"
 #include "cutrace/trace/tracer.h"
 
@@ -14,12 +16,30 @@ namespace cutrace {
 
 struct RenderOptions {
   uint32_t width = 640, height = 480;
-  int max_depth = 5;                 ///< reflection/refraction bounces, 0..kMaxRenderDepth
+  Integrator integrator = Integrator::Whitted;
+  /// Whitted: reflection/refraction depth, 0..kMaxRenderDepth. Path: bounces, 0..kMaxPathDepth
+  /// (0: emitters and the environment seen directly).
+  int max_depth = 5;
+  /// Samples per pixel; 0: the integrator's default (Whitted 1, the pixel centre; path 64).
+  uint32_t spp = 0;
+  /// Progressive stop: when > 0, no new pass of samples starts after this many seconds
+  /// (the image then has fewer than `spp` samples; RenderStats::spp says how many).
+  double time_limit_s = 0.0;
+  uint32_t seed = 0;                 ///< sampler seed: same seed, options and device → same image
+  float aperture = 0.f;              ///< thin lens radius in world units (0: pinhole)
+  float focus_distance = 0.f;        ///< distance in focus (0: the camera's eye–target distance)
+  std::string env_map;               ///< equirectangular .hdr/.exr environment (path), or empty
+  float env_intensity = 1.f;         ///< scale of env_map's radiance
+  std::vector<SpotLight> spot_lights;  ///< added to the scene's lights (path)
   TraceOptions trace;                ///< device, triangle test, CPU threads
   std::optional<Camera> camera;      ///< overrides the scene's camera
   std::vector<PointLight> lights;    ///< overrides the scene's lights when not empty
   /// Called with the fraction done (0..1) from the calling thread, at least at the end.
   std::function<void(double)> progress;
+  /// When set, the first-hit albedo, normal and depth (path tracer) are averaged into these.
+  Image* aov_albedo = nullptr;
+  Image* aov_normal = nullptr;
+  std::vector<float>* aov_depth = nullptr;
 };
 
 struct RenderStats {
@@ -28,8 +48,17 @@ struct RenderStats {
   double render_ms = 0.0;  ///< tracing and shading every pixel
   uint64_t rays = 0;       ///< rays traced: primary + shadow + reflected + refracted
   Camera camera;           ///< the camera used
-  uint32_t num_lights = 0;
+  uint32_t num_lights = 0;  ///< lights the integrator samples (point, spot, emissive triangles)
+  uint32_t spp = 0;         ///< samples per pixel rendered
 };
+
+/// "whitted" | "path"; throws cutrace::Error naming the choices otherwise.
+Integrator parse_integrator(const std::string& s);
+const char* to_string(Integrator i);
+
+/// Throws cutrace::Error for options out of range (size, depth, spp, time, lens, environment
+/// intensity, features the integrator lacks); render() calls it first.
+void check_render_options(const RenderOptions& opt);
 
 /// Renders `scene`; throws cutrace::Error on bad options or device trouble (never falls back).
 Image render(const Scene& scene, const RenderOptions& opt, RenderStats* stats = nullptr);

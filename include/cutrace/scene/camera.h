@@ -26,6 +26,8 @@ struct CameraFrame {
   double eye[3], f[3], r[3], u[3];
   double tan_half, aspect;
   uint32_t width, height;
+  float lens_radius;     ///< thin lens: aperture radius in world units (0: pinhole)
+  float focus_distance;  ///< thin lens: distance of the plane in focus along the view direction
 };
 
 CT_HDI CameraFrame make_camera_frame(const Camera& c, uint32_t width, uint32_t height) {
@@ -52,10 +54,10 @@ CT_HDI CameraFrame make_camera_frame(const Camera& c, uint32_t width, uint32_t h
   return fr;
 }
 
-/// Primary ray through the centre of pixel (i, j); j = 0 is the top row.
-CT_HDI Ray primary_ray(const CameraFrame& fr, uint32_t i, uint32_t j) {
-  const double sx = (2.0 * (i + 0.5) / fr.width - 1.0) * fr.tan_half * fr.aspect;
-  const double sy = (1.0 - 2.0 * (j + 0.5) / fr.height) * fr.tan_half;
+/// Pinhole ray through image position (px, py) in pixels ((0, 0) the top-left corner of the image).
+CT_HDI Ray primary_ray_at(const CameraFrame& fr, double px, double py) {
+  const double sx = (2.0 * px / fr.width - 1.0) * fr.tan_half * fr.aspect;
+  const double sy = (1.0 - 2.0 * py / fr.height) * fr.tan_half;
   double d[3];
   for (int k = 0; k < 3; ++k) d[k] = fr.f[k] + sx * fr.r[k] + sy * fr.u[k];
   const double l = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
@@ -64,6 +66,28 @@ CT_HDI Ray primary_ray(const CameraFrame& fr, uint32_t i, uint32_t j) {
   ray.dir = Vec3f(float(d[0] / l), float(d[1] / l), float(d[2] / l));
   ray.tmin = 0.f;
   ray.tmax = INFINITY;
+  return ray;
+}
+
+/// Primary ray through the centre of pixel (i, j); j = 0 is the top row.
+CT_HDI Ray primary_ray(const CameraFrame& fr, uint32_t i, uint32_t j) { return primary_ray_at(fr, i + 0.5, j + 0.5); }
+
+/// Thin-lens ray (Cook, Porter, Carpenter, "Distributed Ray Tracing", SIGGRAPH 1984; Potmesil &
+/// Chakravarty 1981): the pinhole ray through (px, py) fixes the point on the plane in focus, the
+/// origin moves to (lx, ly) ∈ unit disk × lens radius on the lens. A zero radius is the pinhole ray.
+CT_HDI Ray thin_lens_ray(const CameraFrame& fr, double px, double py, float lx, float ly) {
+  Ray ray = primary_ray_at(fr, px, py);
+  if (!(fr.lens_radius > 0.f)) return ray;
+  const double fd = double(ray.dir.x) * fr.f[0] + double(ray.dir.y) * fr.f[1] + double(ray.dir.z) * fr.f[2];
+  const double t = fr.focus_distance / fd;
+  double o[3], d[3];
+  for (int k = 0; k < 3; ++k) {
+    o[k] = fr.eye[k] + fr.lens_radius * (lx * fr.r[k] + ly * fr.u[k]);
+    d[k] = fr.eye[k] + t * double(ray.dir[k]) - o[k];
+  }
+  const double l = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+  ray.org = Vec3f(float(o[0]), float(o[1]), float(o[2]));
+  ray.dir = Vec3f(float(d[0] / l), float(d[1] / l), float(d[2] / l));
   return ray;
 }
 

@@ -37,6 +37,8 @@ struct Scene {
   std::vector<std::string> material_names;  ///< parallel to materials
   std::optional<Camera> camera;         ///< from the scene file, if it had one
   std::vector<PointLight> lights;
+  std::vector<SpotLight> spot_lights;   ///< read by the path tracer (Whitted ignores them)
+  std::vector<DirectionalLight> directional_lights;  ///< read by the path tracer (Whitted ignores them)
   Vec3f ambient{0.03f, 0.03f, 0.03f};   ///< ambient radiance added to diffuse surfaces
   Vec3f background{0.f, 0.f, 0.f};      ///< radiance of rays that escape
   LoadStats stats;

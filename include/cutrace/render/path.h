@@ -1,0 +1,175 @@
+#pragma once
+/// \file path.h
+/// Unidirectional path tracing (Kajiya, "The Rendering Equation", SIGGRAPH 1986), host and device,
+/// templated on the tracer like whitted_radiance(). At every non-delta vertex the direct light is
+/// estimated twice — a light sample (next-event estimation) and the BSDF sample that continues the
+/// path — and the two are combined with the power heuristic (β = 2) of multiple importance
+/// sampling (Veach & Guibas, "Optimally Combining Sampling Techniques for Monte Carlo Rendering",
+/// SIGGRAPH 1995). Paths end at max_depth bounces, or by Russian roulette (Arvo & Kirk 1990) from
+/// the third bounce on, with survival probability min(1, max component of the throughput).
+/// Emitters: triangles with emission (one-sided, the winding's side; sampled by NEE), spheres with
+/// emission (two-sided; reached by BSDF sampling only), and the environment.
+
+#include <cstdint>
+
+#include "cutrace/render/bsdf.h"
+#include "cutrace/render/lights.h"
+#include "cutrace/render/sampler.h"
+#include "cutrace/render/whitted.h"
+#include "cutrace/scene/camera.h"
+
+namespace cutrace {
+
+/// Deepest path the path tracer follows (bounces).
+constexpr int kMaxPathDepth = 1024;
+
+/// Power heuristic weight of the technique with density pa against one with density pb.
+CT_HDI float power_heuristic(float pa, float pb) {
+  const float a = pa * pa, b = pb * pb;
+  return a + b > 0.f ? a / (a + b) : 0.f;
+}
+
+/// First-hit values for denoisers (AOVs).
+struct PathAov {
+  Vec3f albedo;  ///< diffuse + specular reflectance of the first surface (its emission if it only emits)
+  Vec3f normal;  ///< shading normal of the first surface, world space, facing the camera
+  float depth = INFINITY;  ///< distance along the primary ray
+};
+
+/// Radiance arriving along `ray`. `rays_cast` (may be null) counts every ray traced (extension
+/// and shadow rays); `aov` (may be null) receives the first hit's albedo, normal and depth.
+template <class Trace>
+CT_HD Vec3f path_radiance(const ShadingView& s, const LightView& L, const Trace& tr, Ray ray, PixelSampler& smp,
+                          int max_depth, uint32_t* rays_cast, PathAov* aov) {
+  Vec3f radiance, beta(1.f);
+  float prev_pdf = 0.f;  // density of the BSDF sample that produced `ray`
+  bool prev_delta = true;  // the camera ray counts as a delta "sample": emitters seen get weight 1
+  uint32_t count = 0;
+  for (int depth = 0;; ++depth) {
+    const Hit hit = tr.closest(ray);
+    ++count;
+    const Vec3f d = normalize(ray.dir);
+    if (!hit.valid()) {
+      const Vec3f le = env_lookup(L, d);
+      const float w = prev_delta || L.env_select <= 0.f ? 1.f : power_heuristic(prev_pdf, L.env_select * env_pdf(L, d));
+      radiance += beta * le * w;
+      break;
+    }
+    const SurfacePoint sp = surface_point(s, ray, hit);
+    const Material& m = s.materials[sp.material];
+    const bool front = dot(sp.n, d) < 0.f;
+
+    // emission reached by this path
+    if (max_component(m.emission) > 0.f) {
+      if (hit.prim >= s.num_tris) {
+        radiance += beta * m.emission;
+      } else if (front) {
+        float w = 1.f;
+        if (!prev_delta && L.tri_area_pdf) {
+          const float cos_l = -dot(sp.n, d);
+          const float light_pdf = L.tri_area_pdf[hit.prim] * hit.t * hit.t * dot(ray.dir, ray.dir) / cos_l;
+          w = power_heuristic(prev_pdf, light_pdf);
+        }
+        radiance += beta * m.emission * w;
+      }
+    }
+
+    const Bsdf bsdf = make_bsdf(m);
+    // orientation: opaque surfaces shade on the viewer's side; dielectrics keep outside = normal
+    const Vec3f n_face = front ? sp.n : -sp.n;
+    Vec3f ns = bsdf.kind == BsdfKind::Dielectric ? sp.ns : (front ? sp.ns : -sp.ns);
+    if (bsdf.kind != BsdfKind::Dielectric && !(dot(ns, d) < 0.f)) ns = n_face;
+    if (aov && depth == 0) {
+      aov->albedo = bsdf.kind == BsdfKind::Dielectric ? bsdf.tint : m.diffuse + bsdf.f0;
+      if (max_component(aov->albedo) <= 0.f) aov->albedo = m.emission;
+      aov->normal = dot(ns, d) < 0.f ? ns : -ns;
+      aov->depth = hit.t * length(ray.dir);
+    }
+    if (depth >= max_depth) break;
+    const Frame frame(ns);
+    const Vec3f wo = frame.to_local(-d);
+
+    // next-event estimation
+    const float u_light = smp.next_1d();
+    const Vec2f u_light2 = smp.next_2d();
+    if (!bsdf.is_delta()) {
+      LightSample ls;
+      if (sample_light(L, sp.p, u_light, u_light2, &ls)) {
+        const Vec3f wi = frame.to_local(ls.wi);
+        float bsdf_pdf;
+        const Vec3f f = bsdf.eval(wo, wi, &bsdf_pdf);
+        // the geometric normal decides the side: reflection stays above it, transmission below
+        const bool geo_ok = (dot(ls.wi, n_face) > 0.f) == (wi.z * wo.z > 0.f);
+        if (max_component(f) > 0.f && geo_ok) {
+          const Vec3f side = dot(ls.wi, n_face) > 0.f ? n_face : -n_face;
+          const Vec3f o = spawn_origin(s, sp.p, side);
+          const float tmax = isinf(ls.dist) ? INFINITY : length(sp.p + ls.wi * ls.dist - o) * (1.f - 1e-4f);
+          const Ray shadow{o, 0.f, ls.wi, tmax};
+          ++count;
+          if (!tr.occluded(shadow)) {
+            const float w = ls.delta ? 1.f : power_heuristic(ls.pdf, bsdf_pdf);
+            radiance += beta * f * ls.li * (w / ls.pdf);
+          }
+        }
+      }
+    }
+
+    // continue the path by sampling the BSDF
+    const float u_lobe = smp.next_1d();
+    const Vec2f u_dir = smp.next_2d();
+    const float u_rr = smp.next_1d();
+    BsdfSample bs;
+    if (!bsdf.sample(wo, u_lobe, u_dir, &bs)) break;
+    const Vec3f wi = frame.to_world(bs.wi);
+    const bool reflect_side = bs.wi.z * wo.z > 0.f;
+    if ((dot(wi, n_face) > 0.f) != reflect_side) break;  // the shading normal sent it through the surface
+    beta *= bs.weight;
+    if (!is_finite(beta) || max_component(beta) <= 0.f) break;
+    prev_pdf = bs.pdf;
+    prev_delta = bs.delta;
+    if (depth >= 2) {
+      const float q = fminf(1.f, max_component(beta));
+      if (u_rr >= q) break;
+      beta = beta / q;
+    }
+    ray = Ray{spawn_origin(s, sp.p, reflect_side ? n_face : -n_face), 0.f, wi, INFINITY};
+  }
+  if (rays_cast) *rays_cast += count;
+  return radiance;
+}
+
+/// Which integrator a render runs.
+enum class Integrator : uint32_t { Whitted = 0, Path = 1 };
+
+/// Everything one pixel sample needs besides the tracer (POD, passed to kernels by value).
+struct PixelParams {
+  ShadingView shade;
+  LightView lights;
+  CameraFrame frame;
+  Integrator integrator = Integrator::Whitted;
+  int max_depth = 5;
+  uint32_t seed = 0;
+  /// Whitted at one sample per pixel: the ray through the pixel centre (the classic image).
+  bool pixel_centre = false;
+};
+
+/// Radiance of sample `sample_index` of pixel (x, y): a tent-filtered position in the pixel, a
+/// point on the lens, then the integrator. The same on every backend for the same arguments.
+template <class Trace>
+CT_HD Vec3f pixel_sample(const PixelParams& P, const Trace& tr, uint32_t x, uint32_t y, uint32_t sample_index,
+                         uint32_t* rays_cast, PathAov* aov) {
+  PixelSampler smp(P.seed, y * P.frame.width + x, sample_index);
+  const Vec2f up = smp.next_2d();
+  const Vec2f ul = smp.next_2d();
+  double px = x + 0.5, py = y + 0.5;
+  if (!P.pixel_centre) {
+    px += sample_tent(up.x);
+    py += sample_tent(up.y);
+  }
+  const Vec2f lens = sample_concentric_disk(ul);
+  const Ray ray = thin_lens_ray(P.frame, px, py, lens.x, lens.y);
+  if (P.integrator == Integrator::Path) return path_radiance(P.shade, P.lights, tr, ray, smp, P.max_depth, rays_cast, aov);
+  return whitted_radiance(P.shade, tr, ray, P.max_depth, rays_cast);
+}
+
+}  // namespace cutrace
