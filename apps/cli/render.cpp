@@ -1,9 +1,11 @@
 // cutrace render — a scene to a PNG or EXR image.
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <memory>
 
+#include "cli_util.h"
 #include "commands.h"
 #include "views.h"
 #include "cutrace/core/error.h"
@@ -18,13 +20,23 @@ namespace {
 /// The options of `cutrace render`, as parsed.
 struct RenderCommand {
   std::string scene, out, device = "auto", camera, up, view, tri = "watertight", accel = "bvh", builder = "sah";
-  uint32_t width = 640, height = 480;
+  std::string integrator = "whitted", env, aov;
+  uint32_t width = 640, height = 480, spp = 0, seed = 0;
   int depth = 5;
-  float fov = 0.f, grid_lambda = BuildOptions{}.grid_density;
+  float fov = 0.f, grid_lambda = BuildOptions{}.grid_density, aperture = 0.f, focus_distance = 0.f;
+  double time_limit = 0.0;
   unsigned threads = 0;
   bool quiet = false;
   std::vector<std::string> lights;
 };
+
+/// Path of an AOV image beside the output: out.png → out.albedo.exr.
+std::string aov_path(const std::string& out, const char* name) {
+  const size_t dot = out.rfind('.');
+  const size_t slash = out.find_last_of("/\\");
+  const std::string stem = dot != std::string::npos && (slash == std::string::npos || dot > slash) ? out.substr(0, dot) : out;
+  return stem + "." + name + ".exr";
+}
 
 /// --view FILE:NAME — camera and light of a standard benchmark view (views.json).
 void apply_view(const std::string& spec, const Scene& scene, RenderOptions& opt) {
@@ -36,16 +48,25 @@ void apply_view(const std::string& spec, const Scene& scene, RenderOptions& opt)
   if (opt.lights.empty()) opt.lights.push_back({v.light, Vec3f(default_light_intensity(scene))});
 }
 
+/// Progress on stderr (when a terminal): bar, percentage, samples per second and the time left
+/// (the estimate from the rate so far, capped by --time).
 struct ProgressBar {
   bool enabled = isatty(STDERR_FILENO) != 0;
   int last = -1;
+  double total_samples = 0.0, time_limit_s = 0.0;
+  Clock::time_point t0 = Clock::now();
   void operator()(double f) {
     if (!enabled) return;
     const int pct = int(f * 100.0 + 0.5);
     if (pct == last) return;
     last = pct;
-    const int w = 40, filled = pct * w / 100;
-    std::fprintf(stderr, "\r[%s%s] %3d%%", std::string(filled, '#').c_str(), std::string(w - filled, ' ').c_str(), pct);
+    const int w = 30, filled = pct * w / 100;
+    const double s = ms_since(t0) * 1e-3;
+    const double rate = s > 0.0 ? f * total_samples / s : 0.0;
+    double eta = f > 0.0 ? s * (1.0 - f) / f : 0.0;
+    if (time_limit_s > 0.0) eta = std::min(eta, std::max(0.0, time_limit_s - s));
+    std::fprintf(stderr, "\r[%s%s] %3d%%  %.3g samples/s  ETA %.1f s   ", std::string(filled, '#').c_str(),
+                 std::string(w - filled, ' ').c_str(), pct, rate, eta);
     if (pct >= 100) std::fprintf(stderr, "\n");
     std::fflush(stderr);
   }
@@ -58,6 +79,36 @@ int run_render(const RenderCommand& c) {
   opt.width = c.width;
   opt.height = c.height;
   opt.max_depth = c.depth;
+  opt.integrator = parse_integrator(c.integrator);
+  opt.spp = c.spp;
+  opt.time_limit_s = c.time_limit;
+  opt.seed = c.seed;
+  opt.aperture = c.aperture;
+  opt.focus_distance = c.focus_distance;
+  if (!c.env.empty()) {
+    // FILE[,INTENSITY]: the intensity is the text after the last comma when that parses as a number
+    const size_t comma = c.env.rfind(',');
+    opt.env_map = c.env;
+    if (comma != std::string::npos) {
+      const auto v = parse_floats(c.env.substr(comma + 1), "--env intensity", 1, 1);
+      if (!(v[0] >= 0.f)) throw Error("--env: intensity " + c.env.substr(comma + 1) + " must be >= 0");
+      opt.env_map = c.env.substr(0, comma);
+      opt.env_intensity = v[0];
+    }
+  }
+  Image aov_albedo, aov_normal;
+  std::vector<float> aov_depth;
+  std::vector<std::pair<std::string, int>> aov_files;  // path, which (0 albedo, 1 normal, 2 depth)
+  for (const std::string& name : split_list(c.aov)) {
+    const int which = name == "albedo" ? 0 : name == "normal" ? 1 : name == "depth" ? 2 : -1;
+    if (which < 0) throw Error("--aov: unknown AOV '" + name + "' (choices: albedo, normal, depth)");
+    aov_files.push_back({aov_path(c.out, name.c_str()), which});
+    if (which == 0) opt.aov_albedo = &aov_albedo;
+    if (which == 1) opt.aov_normal = &aov_normal;
+    if (which == 2) opt.aov_depth = &aov_depth;
+  }
+  for (const auto& f : aov_files) check_output_path(f.first);
+  check_render_options(opt);
   opt.trace.device = resolve_device(c.device);
   opt.trace.triangle = parse_triangle_algo(c.tri);
   opt.trace.accel = parse_accel(c.accel);
@@ -96,22 +147,35 @@ int run_render(const RenderCommand& c) {
     opt.lights.push_back({Vec3f(v[0], v[1], v[2]), Vec3f(v.size() == 4 ? v[3] : default_light_intensity(scene))});
   }
   ProgressBar bar;
+  bar.total_samples = double(c.width) * c.height * (opt.spp ? opt.spp : (opt.integrator == Integrator::Path ? 64 : 1));
+  bar.time_limit_s = opt.time_limit_s;
   if (!c.quiet) opt.progress = [&bar](double f) { bar(f); };
   RenderStats st;
   const Image img = render(scene, opt, &st);
   const auto t_write = Clock::now();
   write_image(c.out, img);
+  for (const auto& f : aov_files) {
+    if (f.second == 2) {
+      Image d(c.width, c.height);
+      for (size_t i = 0; i < d.pixels.size(); ++i) d.pixels[i] = Vec3f(aov_depth[i]);
+      write_image(f.first, d);
+    } else {
+      write_image(f.first, f.second == 0 ? aov_albedo : aov_normal);
+    }
+  }
   const double write_ms = ms_since(t_write);
   if (!c.quiet) {
     const double mrays = st.render_ms > 0 ? st.rays / (st.render_ms * 1e3) : 0.0;
     std::fprintf(stderr,
-                 "cutrace: %s: %u triangles, %u spheres | device %s, accel %s, %s test | %ux%u, depth %d, %u lights\n"
+                 "cutrace: %s: %u triangles, %u spheres | device %s, accel %s, %s test | %s, %ux%u, %u spp, depth %d, "
+                 "%u lights\n"
                  "  load %.1f ms, build %.1f ms, setup %.1f ms, render %.1f ms, write %.1f ms\n"
-                 "  %llu rays, %.2f Mrays/s -> %s\n",
+                 "  %llu rays, %.2f Mrays/s, %.3g samples/s -> %s\n",
                  c.scene.c_str(), scene.num_triangles(), scene.num_spheres(), to_string(opt.trace.device),
-                 to_string(opt.trace.accel), to_string(opt.trace.triangle), c.width, c.height, c.depth, st.num_lights, load_ms,
-                 st.build_ms, st.setup_ms, st.render_ms, write_ms, static_cast<unsigned long long>(st.rays), mrays,
-                 c.out.c_str());
+                 to_string(opt.trace.accel), to_string(opt.trace.triangle), to_string(opt.integrator), c.width, c.height,
+                 st.spp, c.depth, st.num_lights, load_ms, st.build_ms, st.setup_ms, st.render_ms, write_ms,
+                 static_cast<unsigned long long>(st.rays), mrays,
+                 st.render_ms > 0 ? double(c.width) * c.height * st.spp / (st.render_ms * 1e-3) : 0.0, c.out.c_str());
   }
   return 0;
 }
@@ -126,7 +190,18 @@ Command add_render_command(CLI::App& app) {
   cmd->add_option("--width", c->width, "Image width in pixels")->capture_default_str()->check(image_side_range());
   cmd->add_option("--height", c->height, "Image height in pixels")->capture_default_str()->check(image_side_range());
   cmd->add_option("--device", c->device, "cpu, cuda, or auto (cuda when a GPU is usable)")->capture_default_str();
-  cmd->add_option("--max-depth", c->depth, "Reflection/refraction depth")->capture_default_str()->check(number_in(0, kMaxRenderDepth));
+  cmd->add_option("--integrator", c->integrator, "whitted (point lights, mirrors, glass) or path (path tracing: NEE + MIS)")
+      ->capture_default_str();
+  cmd->add_option("--max-depth", c->depth, "whitted: reflection/refraction depth (0..16); path: bounces (0..1024)")
+      ->capture_default_str()->check(number_in(0, kMaxPathDepth));
+  cmd->add_option("--spp", c->spp, "samples per pixel (0: whitted 1, the pixel centre; path 64)")->check(number_in(0, 1 << 24));
+  cmd->add_option("--time", c->time_limit, "progressive: start no new pass of samples after SECONDS (0: no limit)")
+      ->check(number_in(0, 1e7));
+  cmd->add_option("--seed", c->seed, "sampler seed (same seed, options and device: same image)")->check(number_in(0, 4294967295.0));
+  cmd->add_option("--aperture", c->aperture, "thin lens radius in world units (0: pinhole)")->check(number_in(0, 1e30));
+  cmd->add_option("--focus-distance", c->focus_distance, "distance in focus (default: eye to target)")->check(number_in(0, 1e30));
+  cmd->add_option("--env", c->env, "path: equirectangular .hdr/.exr environment map FILE[,intensity]");
+  cmd->add_option("--aov", c->aov, "path: albedo,normal,depth images beside the output (NAME.albedo.exr, ...)");
   cmd->add_option("--camera", c->camera, "eye and target: ex,ey,ez,tx,ty,tz[,vfov]");
   cmd->add_option("--up", c->up, "camera up vector: x,y,z");
   cmd->add_option("--fov", c->fov, "vertical field of view in degrees")->check(number_in(0, 180, true, true));

@@ -126,11 +126,11 @@ def relative_rmse(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
     return per, mean
 
 
-# Comparison metric: images are averaged over 4 × 4 pixel tiles first (so the bound measures bias,
+# Comparison metric: images are averaged over 8 × 8 pixel tiles first (so the bound measures bias,
 # not the per-pixel noise of two finite renders), then the relative RMSE per channel and of the
-# channel mean must stay under 3 %.
-TILE = 4
-BOUND = 0.03
+# channel mean must stay under 2 % (measured: 0.4–0.5 %).
+TILE = 8
+BOUND = 0.02
 
 
 def render_pair(obj: Path, tmp: Path, width: int, height: int, spp_cutrace: int, spp_mitsuba: int, depth: int):

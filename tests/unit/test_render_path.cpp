@@ -1,9 +1,12 @@
 // Path tracer: the sampler, the BSDFs' sampling against their evaluation, MIS, white-furnace
-// scenes, determinism, convergence, and a stored reference image.
+// scenes, determinism, convergence, a stored reference image, and the command-line options.
 #include <gtest/gtest.h>
+
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <vector>
 
 #include "cutrace/core/error.h"
@@ -454,4 +457,27 @@ TEST(PathRender, MatchesStoredReference) {
     }
   EXPECT_LE(large, img.pixels.size() * 3 / 100);
   EXPECT_LT(sum / (3.0 * img.pixels.size()), 0.5);
+}
+
+// `cutrace render` with the path tracer's options: the image and the AOV files on success; on bad
+// options a non-zero exit and no file at all.
+TEST(PathRender, CommandLineOptions) {
+  namespace fs = std::filesystem;
+  const fs::path d = fs::temp_directory_path() / ("cutrace_path_cli_" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  const std::string out = (d / "img.png").string();
+  const std::string base = std::string(CUTRACE_CLI_PATH) + " render demo -o " + out + " --width 16 --height 12 --device cpu -q ";
+  const auto run = [](const std::string& cmd) { return std::system((cmd + " 2>/dev/null").c_str()); };
+  ASSERT_EQ(run(base + "--integrator path --spp 2 --seed 4 --aperture 0.01 --aov albedo,normal,depth"), 0);
+  for (const char* f : {"img.png", "img.albedo.exr", "img.normal.exr", "img.depth.exr"}) EXPECT_TRUE(fs::exists(d / f)) << f;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  for (const char* bad : {"--integrator photon", "--integrator path --aov foo", "--integrator path --env missing.hdr",
+                          "--integrator path --env x.hdr,-1", "--max-depth 20", "--aov depth", "--spp -1",
+                          "--integrator path --time nan"}) {
+    EXPECT_NE(run(base + bad), 0) << bad;
+    EXPECT_TRUE(fs::is_empty(d)) << bad << " left a file";
+  }
+  fs::remove_all(d);
 }
