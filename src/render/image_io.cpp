@@ -15,7 +15,7 @@
 #include "cutrace/render/image.h"
 
 // The codecs are private to this translation unit: static functions, no stdio (files are read and
-// written here), PNG only from stb_image.
+// written here), PNG (images) and Radiance HDR (environment maps) only from stb_image.
 #define STB_IMAGE_WRITE_STATIC
 #define STBI_WRITE_NO_STDIO
 #define STB_IMAGE_WRITE_IMPLEMENTATION
@@ -24,6 +24,7 @@
 #define STB_IMAGE_STATIC
 #define STBI_NO_STDIO
 #define STBI_ONLY_PNG
+#define STBI_ONLY_HDR
 #define STB_IMAGE_IMPLEMENTATION
 #include <stb/stb_image.h>
 

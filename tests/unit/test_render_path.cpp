@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <vector>
@@ -102,6 +103,22 @@ Scene furnace(const Material& m) {
   s.background = Vec3f(0.5f);
   s.camera = Camera{Vec3f(0.f, 0.f, 3.2f), Vec3f(0.f), Vec3f(0.f, 1.f, 0.f), 30.f};  // the sphere fills the view
   return s;
+}
+
+/// Writes a grey Radiance .hdr (flat RGBE scanlines; every value's mantissa byte is >= 128, so no
+/// scanline reads as run-length encoded).
+bool write_grey_hdr(const std::string& path, int w, int h, const std::vector<float>& grey) {
+  std::FILE* f = std::fopen(path.c_str(), "wb");
+  if (!f) return false;
+  std::fprintf(f, "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y %d +X %d\n", h, w);
+  for (float v : grey) {
+    int e;
+    const float m = std::frexp(v, &e);
+    const unsigned char b = static_cast<unsigned char>(m * 256.f);
+    const unsigned char px[4] = {b, b, b, static_cast<unsigned char>(e + 128)};
+    std::fwrite(px, 1, 4, f);
+  }
+  return std::fclose(f) == 0;
 }
 
 /// Uniform direction on the sphere.
@@ -479,5 +496,39 @@ TEST(PathRender, CommandLineOptions) {
     EXPECT_NE(run(base + bad), 0) << bad;
     EXPECT_TRUE(fs::is_empty(d)) << bad << " left a file";
   }
+  fs::remove_all(d);
+}
+
+// Environment maps through the whole pipeline (.hdr decoding, CDFs, light sampling, MIS against BSDF
+// samples that escape): a diffuse sphere of albedo 1 facing the camera at its centre reflects the
+// cosine-weighted mean of the map over the hemisphere around +z. A map bright above the horizon
+// (2.0) and dark below (0.1) gives (2.0 + 0.1) / 2 there by symmetry; a constant map gives itself
+// everywhere.
+TEST(PathRender, EnvironmentMapIsImportanceSampledWithoutBias) {
+  namespace fs = std::filesystem;
+  const fs::path d = fs::temp_directory_path() / ("cutrace_env_" + std::to_string(::getpid()));
+  fs::create_directories(d);
+  const int w = 16, h = 8;
+  std::vector<float> split(size_t(w) * h), flat(size_t(w) * h, 0.5f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) split[size_t(y) * w + x] = y < h / 2 ? 2.f : 0.1f;
+  const std::string split_path = (d / "split.hdr").string(), flat_path = (d / "flat.hdr").string();
+  ASSERT_TRUE(write_grey_hdr(split_path, w, h, split));
+  ASSERT_TRUE(write_grey_hdr(flat_path, w, h, flat));
+  Scene s = furnace(diffuse(Vec3f(1.f)));
+  s.background = Vec3f(0.f);
+  s.camera = Camera{Vec3f(0.f, 0.f, 6.f), Vec3f(0.f), Vec3f(0.f, 1.f, 0.f), 30.f};
+  RenderOptions o = path_options(25, 25, 256);
+  o.max_depth = 16;
+  o.env_map = flat_path;
+  const Image flat_img = render(s, o);
+  for (const Vec3f& p : flat_img.pixels) ASSERT_NEAR(p.x, 0.5f, 0.03f);
+  EXPECT_NEAR(mean_of(flat_img).x, 0.5f, 0.005f);
+  o.env_map = split_path;
+  o.env_intensity = 2.f;
+  const Image split_img = render(s, o);
+  EXPECT_NEAR(split_img.at(12, 12).x, 2.f * 1.05f, 2.f * 1.05f * 0.03f);
+  // the map is seen directly around the sphere: the top row looks above the horizon
+  EXPECT_NEAR(split_img.at(0, 0).x, 4.f, 0.05f);
   fs::remove_all(d);
 }

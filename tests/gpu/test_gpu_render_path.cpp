@@ -1,0 +1,86 @@
+// GPU path tracer (the CUDA megakernel running render/path.h): the same image as the CPU up to float
+// rounding, the same bytes for the same seed, and an environment map sampled on the device.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+
+#include "cutrace/render/renderer.h"
+#include "cutrace/scene/loaders.h"
+#include "cutrace/trace/tracer.h"
+
+using namespace cutrace;
+
+namespace {
+
+#define REQUIRE_GPU_FOR_PATHS()                                              \
+  do {                                                                       \
+    std::string why;                                                         \
+    if (!cuda_available(&why)) GTEST_SKIP() << "no CUDA device: " << why;   \
+  } while (0)
+
+RenderOptions path_opts(DeviceKind device) {
+  RenderOptions o;
+  o.width = 64;
+  o.height = 48;
+  o.integrator = Integrator::Path;
+  o.spp = 16;
+  o.max_depth = 6;
+  o.seed = 5;
+  o.trace.device = device;
+  return o;
+}
+
+/// Mean absolute difference per channel and the fraction of pixels differing by more than 0.05.
+void compare(const Image& a, const Image& b, double* mean_abs, double* bad_fraction) {
+  double sum = 0.0;
+  size_t bad = 0;
+  for (size_t i = 0; i < a.pixels.size(); ++i) {
+    const Vec3f d = vabs(a.pixels[i] - b.pixels[i]);
+    sum += d.x + d.y + d.z;
+    if (max_component(d) > 0.05f) ++bad;
+  }
+  *mean_abs = sum / (3.0 * a.pixels.size());
+  *bad_fraction = double(bad) / a.pixels.size();
+}
+
+}  // namespace
+
+// Same samples on both backends: paths agree except where float rounding (device sinf/cosf/sqrtf
+// against glibc's) sends a path another way — a few pixels, small on average.
+TEST(GpuPath, DemoMatchesCpu) {
+  REQUIRE_GPU_FOR_PATHS();
+  const Scene s = load_scene("demo");
+  const Image cpu = render(s, path_opts(DeviceKind::Cpu));
+  RenderStats st;
+  const Image gpu = render(s, path_opts(DeviceKind::Cuda), &st);
+  EXPECT_EQ(st.spp, 16u);
+  EXPECT_GT(st.rays, 64u * 48u * 16u);
+  double mean_abs, bad;
+  compare(cpu, gpu, &mean_abs, &bad);
+  EXPECT_LT(mean_abs, 0.01);
+  EXPECT_LT(bad, 0.05);
+}
+
+TEST(GpuPath, SameSeedSameBytes) {
+  REQUIRE_GPU_FOR_PATHS();
+  const Scene s = load_scene("demo");
+  const Image a = render(s, path_opts(DeviceKind::Cuda)), b = render(s, path_opts(DeviceKind::Cuda));
+  for (size_t i = 0; i < a.pixels.size(); ++i)
+    for (int c = 0; c < 3; ++c) ASSERT_EQ(a.pixels[i][c], b.pixels[i][c]) << i;
+}
+
+TEST(GpuPath, EnvironmentMapMatchesCpu) {
+  REQUIRE_GPU_FOR_PATHS();
+  const std::string env = std::string(CUTRACE_SCENES_DEFAULT) + "/envmaps/studio_small_03_1k.hdr";
+  if (!std::filesystem::exists(env)) GTEST_SKIP() << env << " not found";
+  const Scene s = load_scene("demo");
+  RenderOptions c = path_opts(DeviceKind::Cpu), g = path_opts(DeviceKind::Cuda);
+  c.env_map = g.env_map = env;
+  const Image cpu = render(s, c);
+  const Image gpu = render(s, g);
+  double mean_abs, bad;
+  compare(cpu, gpu, &mean_abs, &bad);
+  EXPECT_LT(mean_abs, 0.02);
+  EXPECT_LT(bad, 0.08);
+}
