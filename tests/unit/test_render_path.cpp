@@ -18,6 +18,7 @@
 #include "cutrace/render/path.h"
 #include "cutrace/render/renderer.h"
 #include "cutrace/render/sampler.h"
+#include "cutrace/scene/loaders.h"
 #include "cutrace/scene/procedural.h"
 
 using namespace cutrace;
@@ -531,4 +532,87 @@ TEST(PathRender, EnvironmentMapIsImportanceSampledWithoutBias) {
   // the map is seen directly around the sphere: the top row looks above the horizon
   EXPECT_NEAR(split_img.at(0, 0).x, 4.f, 0.05f);
   fs::remove_all(d);
+}
+
+// glTF's metallic-roughness materials and KHR extensions as the path tracer reads them, and
+// KHR_lights_punctual lights placed by their nodes.
+TEST(PathScene, GltfMaterialsAndPunctualLights) {
+  const std::string gltf = R"({
+    "asset": {"version": "2.0"},
+    "extensionsUsed": ["KHR_lights_punctual", "KHR_materials_transmission", "KHR_materials_ior"],
+    "scene": 0, "scenes": [{"nodes": [0, 1, 2, 3, 4, 5]}],
+    "nodes": [
+      {"mesh": 0}, {"mesh": 1}, {"mesh": 2},
+      {"translation": [0, 2, 0], "extensions": {"KHR_lights_punctual": {"light": 0}}},
+      {"translation": [1, 3, 0], "rotation": [-0.7071068, 0, 0, 0.7071068], "extensions": {"KHR_lights_punctual": {"light": 1}}},
+      {"extensions": {"KHR_lights_punctual": {"light": 2}}}],
+    "extensions": {"KHR_lights_punctual": {"lights": [
+      {"type": "point", "color": [1, 0.5, 0.25], "intensity": 4},
+      {"type": "spot", "intensity": 2, "spot": {"innerConeAngle": 0.2, "outerConeAngle": 0.5}},
+      {"type": "directional", "intensity": 3}]}},
+    "materials": [
+      {"pbrMetallicRoughness": {"baseColorFactor": [0.8, 0.6, 0.4, 1], "metallicFactor": 1, "roughnessFactor": 0.7}},
+      {"pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.5, 0.5, 1], "metallicFactor": 0, "roughnessFactor": 0.3}},
+      {"pbrMetallicRoughness": {"baseColorFactor": [0.9, 1, 0.9, 1], "roughnessFactor": 0.1},
+       "extensions": {"KHR_materials_transmission": {"transmissionFactor": 1}, "KHR_materials_ior": {"ior": 1.33}}}],
+    "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "material": 0}]},
+               {"primitives": [{"attributes": {"POSITION": 0}, "material": 1}]},
+               {"primitives": [{"attributes": {"POSITION": 0}, "material": 2}]}],
+    "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}],
+    "bufferViews": [{"buffer": 0, "byteLength": 36}],
+    "buffers": [{"byteLength": 36, "uri": "data:application/octet-stream;base64,AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAA"}]
+  })";
+  const Scene s = load_gltf_from_memory(gltf, "mem.gltf", ".");
+  ASSERT_EQ(s.materials.size(), 3u);
+  const Material& rough_metal = s.materials[0];
+  EXPECT_FLOAT_EQ(rough_metal.roughness, 0.7f);
+  EXPECT_FLOAT_EQ(rough_metal.specular.x, 0.8f);  // a rough metal reflects its base colour through the lobe
+  EXPECT_FLOAT_EQ(max_component(rough_metal.diffuse), 0.f);
+  EXPECT_EQ(make_bsdf(rough_metal).kind, BsdfKind::Layered);
+  const Material& plastic = s.materials[1];
+  EXPECT_FLOAT_EQ(plastic.specular.x, 0.04f);
+  EXPECT_FLOAT_EQ(plastic.diffuse.x, 0.5f);
+  const Material& glass = s.materials[2];
+  EXPECT_TRUE(glass.is_glass());
+  EXPECT_FLOAT_EQ(glass.ior, 1.33f);
+  EXPECT_FLOAT_EQ(glass.transmission.y, 1.f);
+  EXPECT_EQ(make_bsdf(glass).kind, BsdfKind::Dielectric);
+  ASSERT_EQ(s.lights.size(), 1u);
+  EXPECT_FLOAT_EQ(s.lights[0].position.y, 2.f);
+  EXPECT_FLOAT_EQ(s.lights[0].intensity.y, 2.f);
+  ASSERT_EQ(s.spot_lights.size(), 1u);
+  EXPECT_NEAR(s.spot_lights[0].direction.y, -1.f, 1e-5f);  // −z turned down by the node's rotation
+  EXPECT_NEAR(s.spot_lights[0].outer_deg, 0.5f * 180.f / kPi, 1e-3f);
+  ASSERT_EQ(s.directional_lights.size(), 1u);
+  EXPECT_NEAR(s.directional_lights[0].direction.z, -1.f, 1e-6f);
+  // every light kind renders (path), and lights what it faces
+  RenderOptions o = path_options(8, 8, 4);
+  o.camera = Camera{Vec3f(0.3f, 0.3f, 2.f), Vec3f(0.3f, 0.3f, 0.f), Vec3f(0.f, 1.f, 0.f), 30.f};
+  RenderStats st;
+  const Image img = render(s, o, &st);
+  EXPECT_EQ(st.num_lights, 3u);
+  EXPECT_GT(mean_of(img).x, 0.f);
+}
+
+TEST(PathScene, JsonSpotLightsAndRoughness) {
+  const std::string json = R"({"demo": true,
+    "materials": {"brushed": {"mirror": [0.9, 0.9, 0.9], "roughness": 0.4}},
+    "lights": [{"type": "spot", "position": [0, 0.9, 0], "direction": [0, -1, 0], "intensity": 3, "inner": 20, "outer": 35},
+               {"position": [0, 0.5, 0]}]})";
+  const Scene s = load_scene_json_from_memory(json, "mem.json", ".");
+  ASSERT_EQ(s.spot_lights.size(), 1u);
+  EXPECT_FLOAT_EQ(s.spot_lights[0].outer_deg, 35.f);
+  EXPECT_EQ(s.lights.size(), 1u);
+  bool found = false;
+  for (size_t i = 0; i < s.materials.size(); ++i)
+    if (s.material_names[i] == "brushed") {
+      found = true;
+      EXPECT_FLOAT_EQ(s.materials[i].roughness, 0.4f);
+    }
+  EXPECT_TRUE(found);
+  for (const char* bad : {R"({"lights": [{"type": "spot", "position": [0, 1, 0], "inner": 50, "outer": 40}]})",
+                          R"({"lights": [{"type": "area", "position": [0, 1, 0]}]})",
+                          R"({"lights": [{"position": [0, 1, 0], "direction": [0, -1, 0]}]})",
+                          R"({"materials": {"m": {"roughness": 2}}})"})
+    EXPECT_THROW(load_scene_json_from_memory(bad, "bad.json", "."), Error) << bad;
 }
