@@ -3,7 +3,8 @@
 
 Writes the Mitsuba scene from the same OBJ/MTL (tests/python/test_render_mitsuba.py has the mapping),
 renders both on the CPU, prints the relative RMSE (per channel and of the mean, on the raw pixels and
-on 4 × 4 tile means) and the render times, and saves both images as EXR.
+on 8 × 8 tile means without the tiles that see the light) and the render times, and saves both
+images as EXR.
 
     python3 bench/compare_mitsuba.py [--width 512 --height 512 --spp 1024 --mitsuba-spp 1024]
                                      [--scene ../shared/scenes/cornell_box/CornellBox-Original.obj] [--out DIR]
@@ -20,7 +21,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "python"))
 
-from test_render_mitsuba import CORNELL_VIEW, TILE, block_mean, mitsuba_scene, relative_rmse  # noqa: E402
+from test_render_mitsuba import CORNELL_VIEW, TILE, block_mean, mitsuba_scene, relative_rmse, without_emitters  # noqa: E402
 
 
 def main() -> int:
@@ -57,10 +58,11 @@ def main() -> int:
     cutrace.write_image(a.out / "cornell_cutrace.exr", ours.astype(np.float32))
     cutrace.write_image(a.out / "cornell_mitsuba.exr", ref.astype(np.float32))
     per, mean = relative_rmse(ours, ref)
-    per_t, mean_t = relative_rmse(block_mean(ours, TILE), block_mean(ref, TILE))
+    ours_t, ref_t = block_mean(ours, TILE), block_mean(ref, TILE)
+    per_t, mean_t = relative_rmse(ours_t, ref_t, without_emitters(ref, TILE))
     print(f"{a.scene.name} {a.width}x{a.height}, cutrace {a.spp} spp ({t_ct:.1f} s), Mitsuba scalar_rgb {a.mitsuba_spp} spp ({t_mi:.1f} s)")
     print(f"relative RMSE, pixels:          R {per[0]:.4f} G {per[1]:.4f} B {per[2]:.4f} mean {mean:.4f}")
-    print(f"relative RMSE, {TILE}x{TILE} tile means: R {per_t[0]:.4f} G {per_t[1]:.4f} B {per_t[2]:.4f} mean {mean_t:.4f}")
+    print(f"relative RMSE, {TILE}x{TILE} tile means without the light's tiles: R {per_t[0]:.4f} G {per_t[1]:.4f} B {per_t[2]:.4f} mean {mean_t:.4f}")
     print(f"mean radiance: cutrace {ours.reshape(-1, 3).mean(axis=0)}, Mitsuba {ref.reshape(-1, 3).mean(axis=0)}")
     return 0
 

@@ -11,8 +11,9 @@ result keys, dtypes and miss sentinels) on the CPU or, zero-copy, on the GPU::
     ans = scene.cast_rays(rays)                             # dict: t_hit, geometry_ids, ...
     depth = ans["t_hit"]                                    # (480, 640) float32, inf on a miss
 
-``load`` reads meshes and scene files as the command line does, ``render`` renders them, and
-``python -m cutrace`` is the command line itself.
+``load`` reads meshes and scene files as the command line does, ``render`` renders them (Whitted,
+or ``integrator="path"``: path tracing with ``spp``, ``seed``, ``env`` ...), and ``python -m cutrace``
+is the command line itself.
 """
 
 from ._cutrace import (
