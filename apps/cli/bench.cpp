@@ -155,6 +155,7 @@ int run_bench(const BenchOptions& o) {
       }
   }
   const TriangleAlgo algo = parse_triangle_algo(o.triangle);
+  const CpuTraversal cpu_traversal = parse_cpu_traversal(o.cpu_traversal);
   if (o.runs < 1) throw Error("--runs must be at least 1");
   const std::string card = device == DeviceKind::Cuda ? cuda_device_description() : cpu_description(o.threads);
   if (device == DeviceKind::Cuda) {
@@ -198,6 +199,8 @@ int run_bench(const BenchOptions& o) {
       opt.build.threads = o.threads;
       opt.build.bvh_builder = builder;
       opt.threads = o.threads;
+      if (device == DeviceKind::Cpu && accel == AccelKind::Bvh && kernel != TraceKernel::Wavefront)
+        opt.cpu_traversal = cpu_traversal;
       const auto t_build = Clock::now();
       Tracer tracer(scene, opt);
       const double setup_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_build).count();
@@ -258,6 +261,7 @@ int run_bench(const BenchOptions& o) {
         rec["kernel_variant"] = accel == AccelKind::Brute ? to_string(mapping) : to_string(kernel);
         rec["triangle_test"] = to_string(opt.triangle);
         rec["device"] = to_string(device);
+        if (device == DeviceKind::Cpu) rec["cpu_traversal"] = to_string(opt.cpu_traversal);
         rec["card"] = card;
         rec["width"] = o.width;
         rec["height"] = o.height;

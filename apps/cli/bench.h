@@ -14,6 +14,7 @@ struct BenchOptions {
   std::string builders = "sah";                 ///< comma-separated BVH builders (bvh, bvh-stackless, cwbvh)
   std::string variants = "ray-per-thread,shared-triangles,ray-per-block";  ///< brute-force GPU mappings
   std::string kernels = "megakernel";  ///< kernel organisations of the structures (TraceKernel)
+  std::string cpu_traversal = "auto";  ///< CPU traversal of bvh (CpuTraversal)
   std::string device = "cuda";
   std::string triangle = "watertight";
   uint32_t width = 1920, height = 1080;

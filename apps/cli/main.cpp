@@ -379,6 +379,10 @@ int main(int argc, char** argv) {
   bench_cmd->add_option("--kernel", bo.kernels, "Comma-separated kernel organisations of the structures: megakernel, persistent, wavefront (bvh only)")
       ->capture_default_str();
   bench_cmd->add_option("--device", bo.device, "cuda or cpu")->capture_default_str();
+  bench_cmd->add_option("--cpu-traversal", bo.cpu_traversal,
+                        "CPU traversal of bvh: auto (8-wide SIMD, widest instruction set), scalar (the reference), "
+                        "portable, avx2")
+      ->capture_default_str();
   bench_cmd->add_option("--triangle", bo.triangle, "ray-triangle test")->capture_default_str();
   bench_cmd->add_option("--width", bo.width, "Image width")->capture_default_str();
   bench_cmd->add_option("--height", bo.height, "Image height")->capture_default_str();

@@ -1,16 +1,20 @@
 // Binned SAH BVH builder (Wald 2007, "On fast Construction of SAH-based Bounding Volume
 // Hierarchies"): at every node the centroids are binned along each axis into kBins bins and the
-// cheapest bin boundary by the surface area heuristic is taken. Subtrees of large nodes are built
-// on separate threads. The result is flattened into depth-first order with escape indices (bvh.h).
+// cheapest bin boundary by the surface area heuristic is taken (the three axes binned in one pass
+// over the primitives). Subtrees of large nodes are built on separate threads; the bounds and bins
+// of large nodes (the top of the tree, where few subtrees exist yet) are computed in chunks on the
+// worker pool (core/parallel.h). The result is flattened into depth-first order with escape indices (bvh.h).
 #include "builders/bvh_builder.h"
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <system_error>
 #include <thread>
 
 #include "cutrace/core/error.h"
+#include "cutrace/core/parallel.h"
 
 namespace cutrace {
 namespace {
@@ -18,6 +22,8 @@ namespace {
 constexpr int kBins = 32;
 constexpr float kTraversalCost = 1.f, kIntersectCost = 1.f;
 constexpr uint32_t kParallelMinPrims = 16384;  // subtrees smaller than this stay on the current thread
+constexpr uint32_t kParallelBinPrims = 65536;  // nodes at least this large bin and bound on the pool
+constexpr uint32_t kBinChunk = 16384;          // primitives per binning work item (fixed: deterministic trees)
 
 struct TempNode {
   Aabb box;
@@ -56,20 +62,71 @@ struct Builder {
     float cost = INFINITY;  ///< area-weighted primitive count of the two sides
   };
 
+  /// Centroid bins of [begin, end) on the three axes at once (one pass over the primitives).
+  struct Bins {
+    Aabb box[3][kBins];
+    uint32_t count[3][kBins] = {};
+    void merge(const Bins& o) {
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < kBins; ++b) {
+          box[a][b].extend(o.box[a][b]);
+          count[a][b] += o.count[a][b];
+        }
+    }
+  };
+  void bin_range(uint32_t begin, uint32_t end, const Aabb& cbox, const float* scale, Bins& out) const {
+    for (uint32_t i = begin; i < end; ++i) {
+      const uint32_t p = order[i];
+      for (int axis = 0; axis < 3; ++axis) {
+        if (!(scale[axis] > 0.f)) continue;
+        const int b = bin_of(centroids[p][axis], cbox.lo[axis], scale[axis]);
+        out.box[axis][b].extend(boxes[p]);
+        ++out.count[axis][b];
+      }
+    }
+  }
+
+  /// Runs fn(b, e, partial) over fixed chunks of [begin, end) on the pool when the range is large
+  /// (inline otherwise, or inside another parallel job), then merges the partials in chunk order:
+  /// min/max and counts do not depend on the order, so the tree does not depend on the threads.
+  template <class Partial, class Fn>
+  Partial reduce_range(uint32_t begin, uint32_t end, Fn fn) const {
+    const uint32_t n = end - begin;
+    if (n < kParallelBinPrims) {
+      Partial whole;
+      fn(begin, end, whole);
+      return whole;
+    }
+    const size_t chunks = (n + kBinChunk - 1) / kBinChunk;
+    std::vector<Partial> parts(chunks);
+    parallel_for(chunks, 1, opt.threads, [&](size_t c0, size_t c1) {
+      for (size_t c = c0; c < c1; ++c)
+        fn(begin + uint32_t(c * kBinChunk), begin + uint32_t(std::min<size_t>(n, (c + 1) * kBinChunk)), parts[c]);
+    });
+    for (size_t c = 1; c < chunks; ++c) parts[0].merge(parts[c]);
+    return parts[0];
+  }
+
+  struct Bounds {
+    Aabb box, cbox;
+    void merge(const Bounds& o) {
+      box.extend(o.box);
+      cbox.extend(o.cbox);
+    }
+  };
+
   /// The cheapest bin boundary over the three axes by the surface area heuristic.
   Split best_split(uint32_t begin, uint32_t end, const Aabb& cbox) const {
     Split best;
     const Vec3f ext = cbox.extent();
+    float scale[3];
+    for (int axis = 0; axis < 3; ++axis) scale[axis] = ext[axis] > 0.f ? kBins / ext[axis] : 0.f;
+    const Bins bins = reduce_range<Bins>(
+        begin, end, [&](uint32_t b, uint32_t e, Bins& out) { bin_range(b, e, cbox, scale, out); });
     for (int axis = 0; axis < 3; ++axis) {
       if (!(ext[axis] > 0.f)) continue;
-      Aabb bin_box[kBins];
-      uint32_t bin_count[kBins] = {};
-      const float scale = kBins / ext[axis];
-      for (uint32_t i = begin; i < end; ++i) {
-        const int b = bin_of(centroids[order[i]][axis], cbox.lo[axis], scale);
-        bin_box[b].extend(boxes[order[i]]);
-        ++bin_count[b];
-      }
+      const Aabb* bin_box = bins.box[axis];
+      const uint32_t* bin_count = bins.count[axis];
       float right_area[kBins];
       uint32_t right_count[kBins];
       Aabb acc;
@@ -101,11 +158,13 @@ struct Builder {
   void build(uint32_t idx, uint32_t begin, uint32_t end, uint32_t depth) {
     uint32_t d = max_depth.load();
     while (depth > d && !max_depth.compare_exchange_weak(d, depth)) {}
-    Aabb box, cbox;
-    for (uint32_t i = begin; i < end; ++i) {
-      box.extend(boxes[order[i]]);
-      cbox.extend(centroids[order[i]]);
-    }
+    const Bounds bounds = reduce_range<Bounds>(begin, end, [&](uint32_t b, uint32_t e, Bounds& out) {
+      for (uint32_t i = b; i < e; ++i) {
+        out.box.extend(boxes[order[i]]);
+        out.cbox.extend(centroids[order[i]]);
+      }
+    });
+    const Aabb box = bounds.box, cbox = bounds.cbox;
     nodes[idx].box = box;
     const uint32_t n = end - begin;
     if (n == 1) return make_leaf(idx, begin, end);
@@ -139,13 +198,19 @@ struct Builder {
     const uint32_t l = alloc_pair();
     nodes[idx].left = l;
     nodes[idx].right = l + 1;
+    std::thread t;
     if (n >= kParallelMinPrims && spare_threads.fetch_sub(1) > 0) {
-      std::thread t([&, l, begin, mid, depth] { build(l, begin, mid, depth + 1); });
+      try {
+        t = std::thread([&, l, begin, mid, depth] { build(l, begin, mid, depth + 1); });
+      } catch (const std::system_error&) {  // no thread to be had: both subtrees here
+      }
+    }
+    if (n >= kParallelMinPrims && !t.joinable()) ++spare_threads;
+    if (t.joinable()) {
       build(l + 1, mid, end, depth + 1);
       t.join();
       ++spare_threads;
     } else {
-      if (n >= kParallelMinPrims) ++spare_threads;
       build(l, begin, mid, depth + 1);
       build(l + 1, mid, end, depth + 1);
     }

@@ -37,6 +37,22 @@ const char* to_string(TraceKernel k) {
   return "megakernel";
 }
 
+const char* to_string(CpuTraversal t) {
+  switch (t) {
+    case CpuTraversal::Scalar: return "scalar";
+    case CpuTraversal::Portable: return "portable";
+    case CpuTraversal::Avx2: return "avx2";
+    case CpuTraversal::Auto: break;
+  }
+  return "auto";
+}
+
+CpuTraversal parse_cpu_traversal(const std::string& s) {
+  for (CpuTraversal t : {CpuTraversal::Auto, CpuTraversal::Scalar, CpuTraversal::Portable, CpuTraversal::Avx2})
+    if (s == to_string(t)) return t;
+  throw Error("unknown CPU traversal '" + s + "' (choose auto, scalar, portable or avx2)");
+}
+
 std::string cpu_description(unsigned threads) {
   std::ifstream f("/proc/cpuinfo");
   std::string line, model = "unknown CPU";
@@ -79,6 +95,12 @@ void check_trace_options(const TraceOptions& opt) {
     throw Error(std::string("the wavefront kernels exist for --accel bvh only, not '") + to_string(opt.accel) + "'");
   if (opt.kernel != TraceKernel::Megakernel && opt.accel == AccelKind::Brute)
     throw Error("brute force has its own thread mappings (--variant); --kernel applies to the structures");
+  if (opt.cpu_traversal != CpuTraversal::Auto && (opt.accel != AccelKind::Bvh || opt.device != DeviceKind::Cpu))
+    throw Error(std::string("the CPU traversal '") + to_string(opt.cpu_traversal) +
+                "' applies to --accel bvh on the CPU device only");
+  if ((opt.cpu_traversal == CpuTraversal::Portable || opt.cpu_traversal == CpuTraversal::Avx2) &&
+      opt.kernel == TraceKernel::Wavefront)
+    throw Error("the wavefront kernels run the binary BVH; the wide CPU traversals are single-ray loops");
   if (opt.accel != AccelKind::Brute && opt.triangle != TriangleAlgo::Watertight)
     throw Error(std::string("the ") + to_string(opt.triangle) + " triangle test is available with --accel brute only; '" +
                 to_string(opt.accel) + "' uses the watertight test");

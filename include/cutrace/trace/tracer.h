@@ -42,6 +42,13 @@ enum class BruteMapping : uint8_t { RayPerThread = 0, SharedTriangles = 1, RayPe
 /// chunks dynamically) and Wavefront runs the same two stages over the batch in turn.
 enum class TraceKernel : uint8_t { Megakernel = 0, Persistent = 1, Wavefront = 2 };
 
+/// How the CPU backend traverses `bvh` (the other structures always run their own traversal):
+/// - Auto: the 8-wide SIMD BVH (accel/bvh_wide_cpu.h) with the widest instruction set the CPU runs;
+/// - Scalar: bvh.h's one-ray binary traversal, the reference the wide path is tested against;
+/// - Portable, Avx2: the wide BVH with that instruction set's kernels (an error where the CPU or
+///   the build lacks it).
+enum class CpuTraversal : uint8_t { Auto = 0, Scalar = 1, Portable = 2, Avx2 = 3 };
+
 struct TraceOptions {
   DeviceKind device = DeviceKind::Cpu;
   AccelKind accel = AccelKind::Brute;  ///< acceleration structure
@@ -52,12 +59,14 @@ struct TraceOptions {
   BruteMapping mapping = BruteMapping::RayPerThread;
   TraceKernel kernel = TraceKernel::Megakernel;  ///< kernel organisation (not brute force)
   uint32_t threads = 0;  ///< CPU worker threads; 0 = all hardware threads
+  CpuTraversal cpu_traversal = CpuTraversal::Auto;  ///< CPU backend, bvh only
 };
 
 const char* to_string(DeviceKind d);
 const char* to_string(TriangleAlgo a);
 const char* to_string(BruteMapping m);
 const char* to_string(TraceKernel k);
+const char* to_string(CpuTraversal t);
 /// Parse "cpu"/"cuda", "lecture"/"moller-trumbore"/"watertight", "ray-per-thread"/
 /// "shared-triangles"/"ray-per-block"; throw cutrace::Error listing the choices otherwise.
 DeviceKind parse_device(const std::string& s);
@@ -65,10 +74,13 @@ TriangleAlgo parse_triangle_algo(const std::string& s);
 BruteMapping parse_mapping(const std::string& s);
 /// "megakernel", "persistent", "wavefront".
 TraceKernel parse_trace_kernel(const std::string& s);
+/// "auto", "scalar", "portable", "avx2".
+CpuTraversal parse_cpu_traversal(const std::string& s);
 
 /// Throws cutrace::Error when the options do not go together: a triangle test other than the
 /// watertight one with a structure, --kernel other than megakernel with brute force, or the
-/// wavefront kernels with a structure other than bvh. (The Tracer checks this first.)
+/// wavefront kernels with a structure other than bvh, a CPU traversal other than auto with a
+/// structure other than bvh or on CUDA. (The Tracer checks this first.)
 void check_trace_options(const TraceOptions& opt);
 
 /// Whether a CUDA device can be used; when not, `reason` says why (no driver, no device, build

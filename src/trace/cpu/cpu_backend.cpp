@@ -1,6 +1,10 @@
-// CPU backend: the shared header-only traversal of any structure, run over all cores.
+// CPU backend: the shared header-only traversal of any structure, run over all cores; for bvh by
+// default the 8-wide SIMD layout converted from the binary tree (accel/bvh_wide_cpu.h).
 #include <chrono>
 #include <vector>
+
+#include "builders/bvh_wide_cpu_builder.h"
+#include "trace/cpu/wide_kernels.h"
 
 #include "cutrace/accel/bvh_wavefront.h"
 #include "cutrace/core/error.h"
@@ -15,7 +19,24 @@ constexpr size_t kRayGrain = 64;  // rays per work item: small enough to balance
 
 class CpuBackend final : public Backend {
  public:
-  CpuBackend(BuiltAccel built, const TraceOptions& opt) : opt_(opt), built_(std::move(built)) {}
+  CpuBackend(BuiltAccel built, const TraceOptions& opt) : opt_(opt), built_(std::move(built)) {
+    const bool wide = built_.kind == AccelKind::Bvh && opt.cpu_traversal != CpuTraversal::Scalar &&
+                      opt.kernel != TraceKernel::Wavefront;
+    if (!wide) return;
+    isa_ = opt.cpu_traversal == CpuTraversal::Avx2       ? CpuIsa::Avx2
+           : opt.cpu_traversal == CpuTraversal::Portable ? CpuIsa::Portable
+                                                         : best_cpu_isa();
+    if (!cpu_isa_supported(isa_))
+      throw Error(std::string("the CPU traversal '") + to_string(isa_) + "' is not supported by this CPU or build");
+    const auto t0 = std::chrono::steady_clock::now();
+    wide_ = build_wide_bvh_cpu(built_.view_as<BvhView>(built_.blob.data()), built_.prims.data());
+    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    built_.stats.build_ms += ms;
+    built_.stats.details += std::string(built_.stats.details.empty() ? "" : "; ") + "CPU traversal: 8-wide " +
+                            to_string(isa_) + " layout, " + std::to_string(wide_.nodes.size()) + " nodes, " +
+                            std::to_string(wide_.depth) + " levels, converted in " + std::to_string(ms) + " ms";
+    use_wide_ = true;
+  }
 
   void trace(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, TraversalStats* stats,
              TraceTiming& timing) override {
@@ -23,6 +44,15 @@ class CpuBackend final : public Backend {
     const PackedPrim* prims = built_.prims.data();
     if (opt_.kernel == TraceKernel::Wavefront && !stats) {
       trace_wavefront(any_hit, rays, n, hits, occ);
+      timing.trace_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      return;
+    }
+    if (use_wide_) {
+      const WideBvhView view = wide_.view(prims);
+      parallel_for(n, kRayGrain, opt_.threads, [&](size_t b, size_t e) {
+        wide_trace(isa_, view, built_.rebase, any_hit, rays + b, e - b, any_hit ? nullptr : hits + b,
+                   any_hit ? occ + b : nullptr, stats ? stats + b : nullptr);
+      });
       timing.trace_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       return;
     }
@@ -54,7 +84,10 @@ class CpuBackend final : public Backend {
   void trace_device(bool, const Ray*, size_t, Hit*, uint8_t*, TraversalStats*, void*, TraceTiming&) override {
     throw Error("the CPU backend takes host arrays; the *_device queries need the CUDA backend");
   }
-  size_t accel_bytes() const override { return built_.blob.size_bytes() + built_.prims.size() * sizeof(PackedPrim); }
+  /// Everything a query reads: the structure, the primitives, and the wide layout when in use.
+  size_t accel_bytes() const override {
+    return built_.blob.size_bytes() + built_.prims.size() * sizeof(PackedPrim) + (use_wide_ ? wide_.bytes() : 0);
+  }
   const AccelBuildStats& build_stats() const override { return built_.stats; }
   KernelInfo kernel_info(bool) const override { return KernelInfo{}; }
 
@@ -126,6 +159,9 @@ class CpuBackend final : public Backend {
 
   TraceOptions opt_;
   BuiltAccel built_;
+  bool use_wide_ = false;
+  CpuIsa isa_ = CpuIsa::Portable;
+  WideBvhCpu wide_;
 };
 
 }  // namespace

@@ -1,0 +1,24 @@
+#pragma once
+// The CPU's wide-BVH kernels (accel/bvh_wide_cpu.h), one set per instruction set, chosen at run time.
+#include <cstddef>
+#include <cstdint>
+
+#include "cutrace/accel/bvh_wide_cpu.h"
+#include "cutrace/accel/leaf.h"
+
+namespace cutrace {
+
+/// Whether this binary has kernels for `isa` and this CPU (and its OS) can run them.
+bool cpu_isa_supported(CpuIsa isa);
+/// The fastest supported instruction set.
+CpuIsa best_cpu_isa();
+/// "portable", "avx2", "avx512".
+const char* to_string(CpuIsa isa);
+
+/// Traces rays [0, n) one by one through the wide BVH with the kernels of `isa` (supported):
+/// closest hits into `hits`, or any-hit flags into `occ`; per-ray statistics into `stats` when it
+/// is not null (wide nodes visited, triangle lanes tested). Re-basing and invalid rays as trace_ray.
+void wide_trace(CpuIsa isa, const WideBvhView& v, const RebaseFrame& frame, bool any_hit, const Ray* rays, size_t n,
+                Hit* hits, uint8_t* occ, TraversalStats* stats);
+
+}  // namespace cutrace

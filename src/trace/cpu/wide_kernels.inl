@@ -1,0 +1,251 @@
+// The wide-BVH kernels, written once and included by wide_kernels.cpp inside one namespace per
+// instruction set (CT_WIDE_AVX2 = 1: AVX2 intrinsics for min/max/movemask, the rest the compiler's
+// vector extensions, which it lowers to the target's registers). No file-level includes: every
+// header is read once by wide_kernels.cpp, before the target pragma, so that inline functions of
+// shared headers are never compiled for a wider instruction set than the baseline.
+//
+// Exactness: the box test evaluates box.h's expressions lane by lane (same operands, same order,
+// max/min with box.h's NaN rule), the triangle test geometry/triangle.h's watertight expressions
+// lane by lane; lanes where an edge function is exactly 0 are handed to the scalar test itself (its
+// double-precision fallback), so every lane's t, u, v equal the scalar test's bit for bit. The
+// project compiles with -ffp-contract=off and the target strings enable no FMA.
+
+typedef float F4 __attribute__((vector_size(16)));
+typedef int32_t I4 __attribute__((vector_size(16)));
+typedef float F8 __attribute__((vector_size(32)));
+typedef int32_t I8 __attribute__((vector_size(32)));
+
+#define CT_WIDE_INLINE inline __attribute__((always_inline))
+
+CT_WIDE_INLINE F4 splat4(float x) { return F4{x, x, x, x}; }
+CT_WIDE_INLINE F8 splat8(float x) { return F8{x, x, x, x, x, x, x, x}; }
+CT_WIDE_INLINE F4 load4(const float* p) { return *reinterpret_cast<const F4*>(p); }
+CT_WIDE_INLINE F8 load8(const float* p) { return *reinterpret_cast<const F8*>(p); }
+
+#if CT_WIDE_AVX2
+/// max/min as box.h's fmaxf(a, b)/fminf(a, b) with a possibly NaN: the second operand then
+CT_WIDE_INLINE F8 vmax(const F8& a, const F8& b) { return _mm256_max_ps(a, b); }
+CT_WIDE_INLINE F8 vmin(const F8& a, const F8& b) { return _mm256_min_ps(a, b); }
+CT_WIDE_INLINE unsigned lanes8(const I8& m) { return unsigned(_mm256_movemask_ps(reinterpret_cast<__m256>(m))); }
+CT_WIDE_INLINE unsigned lanes4(const I4& m) { return unsigned(_mm_movemask_ps(reinterpret_cast<__m128>(m))); }
+#else
+CT_WIDE_INLINE F8 vmax(const F8& a, const F8& b) { return a > b ? a : b; }
+CT_WIDE_INLINE F8 vmin(const F8& a, const F8& b) { return a < b ? a : b; }
+CT_WIDE_INLINE unsigned lanes8(const I8& m) {
+  unsigned r = 0;
+  for (int i = 0; i < 8; ++i) r |= unsigned(m[i] != 0) << i;
+  return r;
+}
+CT_WIDE_INLINE unsigned lanes4(const I4& m) {
+  unsigned r = 0;
+  for (int i = 0; i < 4; ++i) r |= unsigned(m[i] != 0) << i;
+  return r;
+}
+#endif
+
+/// Per-ray data of both tests, broadcast to the lanes once.
+struct RayLanes {
+  F8 org[3], inv[3], inv_far[3];  // box test (BoxRay)
+  bool neg[3];                    // near plane is hi on this axis
+  float tmin;
+  TriangleIntersector<TriangleAlgo::Watertight> wt;  // the scalar test's per-ray part
+  F4 o[3], sx, sy, sz;
+
+  explicit RayLanes(const Ray& ray) : wt(ray) {
+    const BoxRay br(ray);
+    for (int a = 0; a < 3; ++a) {
+      org[a] = splat8(br.org[a]);
+      inv[a] = splat8(br.inv[a]);
+      inv_far[a] = splat8(br.inv_far[a]);
+      neg[a] = br.inv[a] < 0.f;
+      o[a] = splat4(wt.o[a]);
+    }
+    tmin = ray.tmin;
+    sx = splat4(wt.sx);
+    sy = splat4(wt.sy);
+    sz = splat4(wt.sz);
+  }
+};
+
+/// Slab test of the eight child boxes (box.h's intersect_box per lane); the hit slots' bits, and
+/// their entry distances in `t_enter`.
+CT_WIDE_INLINE unsigned hit_children(const WideNode& n, const RayLanes& r, float tmax, F8* t_enter) {
+  F8 t0 = splat8(r.tmin), t1 = splat8(tmax);
+  for (int a = 0; a < 3; ++a) {
+    const F8 lo = load8(n.lo[a]), hi = load8(n.hi[a]);
+    const F8 tn = ((r.neg[a] ? hi : lo) - r.org[a]) * r.inv[a];
+    const F8 tf = ((r.neg[a] ? lo : hi) - r.org[a]) * r.inv_far[a];
+    t0 = vmax(tn, t0);
+    t1 = vmin(tf, t1);
+  }
+  *t_enter = t0;
+  return lanes8(t0 <= t1);
+}
+
+/// The watertight test of geometry/triangle.h on four triangles: bits of the lanes hit within
+/// [tmin, tmax], and in `*exact` the bits of valid lanes with an edge function exactly 0, which the
+/// caller decides with the scalar test (they are never in the returned bits).
+CT_WIDE_INLINE unsigned hit_block(const TriBlock& b, const RayLanes& r, float tmax, F4* t_out, F4* u_out, F4* v_out,
+                                  unsigned* exact, unsigned* valid_out) {
+  const int kx = r.wt.kx, ky = r.wt.ky, kz = r.wt.kz;
+  const F4 az = load4(b.v[0][kz]) - r.o[kz], bz = load4(b.v[1][kz]) - r.o[kz], cz = load4(b.v[2][kz]) - r.o[kz];
+  const F4 ax = (load4(b.v[0][kx]) - r.o[kx]) - r.sx * az, ay = (load4(b.v[0][ky]) - r.o[ky]) - r.sy * az;
+  const F4 bx = (load4(b.v[1][kx]) - r.o[kx]) - r.sx * bz, by = (load4(b.v[1][ky]) - r.o[ky]) - r.sy * bz;
+  const F4 cx = (load4(b.v[2][kx]) - r.o[kx]) - r.sx * cz, cy = (load4(b.v[2][ky]) - r.o[ky]) - r.sy * cz;
+  const F4 e0 = cx * by - cy * bx, e1 = ax * cy - ay * cx, e2 = bx * ay - by * ax;
+  const F4 zero = splat4(0.f);
+  const I4 ids = *reinterpret_cast<const I4*>(b.id);
+  const unsigned valid = lanes4(ids != I4{-1, -1, -1, -1});
+  const I4 on_edge = (e0 == zero) | (e1 == zero) | (e2 == zero);
+  const I4 outside = ((e0 < zero) | (e1 < zero) | (e2 < zero)) & ((e0 > zero) | (e1 > zero) | (e2 > zero));
+  const F4 det = e0 + e1 + e2;
+  const F4 tz = e0 * (r.sz * az) + e1 * (r.sz * bz) + e2 * (r.sz * cz);
+  const F4 inv = splat4(1.f) / det;
+  const F4 t = tz * inv;
+  const I4 ok = ~on_edge & ~outside & (det != zero) & (t >= splat4(r.tmin)) & (t <= splat4(tmax));
+  *t_out = t;
+  *u_out = e1 * inv;
+  *v_out = e2 * inv;
+  *exact = lanes4(on_edge) & valid;
+  *valid_out = valid;
+  return lanes4(ok) & valid;
+}
+
+/// Tests leaf `l`, shrinking `hit` (hit_is_closer); true when something was hit.
+template <bool AnyHit, bool Stats>
+CT_WIDE_INLINE bool test_leaf(const WideBvhView& v, const WideLeaf& l, const RayLanes& r, const Ray& ray, Hit& hit,
+                              TraversalStats& st) {
+  bool found = false;
+  if (l.block_count == 0) {  // spheres among the primitives: one by one
+    for (uint32_t i = l.prim_begin; i < l.prim_begin + l.prim_count; ++i) {
+      const PackedPrim& p = v.prims[i];
+      if (Stats) ++st.prims;
+      float t, u, w;
+      if (intersect_prim(p, r.wt, ray, ray.tmin, hit.t, &t, &u, &w) && hit_is_closer(t, p.id, hit)) {
+        hit = Hit{t, p.id, u, w};
+        if (AnyHit) return true;
+        found = true;
+      }
+    }
+    return found;
+  }
+  for (uint32_t k = l.block_begin; k < l.block_begin + l.block_count; ++k) {
+    const TriBlock& b = v.blocks[k];
+    F4 t, u, w;
+    unsigned exact, valid;
+    unsigned m = hit_block(b, r, hit.t, &t, &u, &w, &exact, &valid);
+    if (Stats) st.prims += uint32_t(__builtin_popcount(valid));
+    for (; m; m &= m - 1) {
+      const int lane = __builtin_ctz(m);
+      if (hit_is_closer(t[lane], b.id[lane], hit)) {
+        hit = Hit{t[lane], b.id[lane], u[lane], w[lane]};
+        if (AnyHit) return true;
+        found = true;
+      }
+    }
+    for (; exact; exact &= exact - 1) {
+      const int lane = __builtin_ctz(exact);
+      const Vec3f p0(b.v[0][0][lane], b.v[0][1][lane], b.v[0][2][lane]);
+      const Vec3f p1(b.v[1][0][lane], b.v[1][1][lane], b.v[1][2][lane]);
+      const Vec3f p2(b.v[2][0][lane], b.v[2][1][lane], b.v[2][2][lane]);
+      float ts, us, vs;
+      if (r.wt.intersect(p0, p1, p2, ray.tmin, hit.t, &ts, &us, &vs) && hit_is_closer(ts, b.id[lane], hit)) {
+        hit = Hit{ts, b.id[lane], us, vs};
+        if (AnyHit) return true;
+        found = true;
+      }
+    }
+  }
+  return found;
+}
+
+/// Single-ray traversal: all eight child boxes at once, the hit children visited nearest first
+/// (the others pushed far to near with their entry distances; a popped entry beyond the current
+/// hit, with kWideCullMargin, is skipped), leaves tested as they are reached.
+template <bool AnyHit, bool Stats>
+CT_WIDE_INLINE void traverse(const WideBvhView& v, const RayLanes& r, const Ray& ray, Hit& hit, TraversalStats& st) {
+  struct Entry {
+    uint32_t ref;
+    float t;
+  };
+  Entry stack[kWideMaxDepth * (kWideWidth - 1) + 1];
+  uint32_t sp = 0;
+  uint32_t ref = v.root;
+  if (ref == kWideNone) return;
+  for (;;) {
+    if (!(ref & kWideLeafBit)) {
+      const WideNode& n = v.nodes[ref];
+      if (Stats) ++st.nodes;
+      F8 tv;
+      unsigned m = hit_children(n, r, hit.t * kWideCullMargin, &tv);
+      if (m) {
+        if ((m & (m - 1)) == 0) {
+          ref = n.child[__builtin_ctz(m)];
+          continue;
+        }
+        float d[kWideWidth];
+        uint32_t c[kWideWidth];
+        int k = 0;
+        for (; m; m &= m - 1) {  // insertion, farthest first
+          const int s = __builtin_ctz(m);
+          const float t = tv[s];
+          int j = k++;
+          for (; j > 0 && d[j - 1] < t; --j) {
+            d[j] = d[j - 1];
+            c[j] = c[j - 1];
+          }
+          d[j] = t;
+          c[j] = n.child[s];
+        }
+        for (int j = 0; j < k - 1; ++j) stack[sp++] = Entry{c[j], d[j]};
+        ref = c[k - 1];
+        continue;
+      }
+    } else if (test_leaf<AnyHit, Stats>(v, v.leaves[ref & ~kWideLeafBit], r, ray, hit, st) && AnyHit) {
+      return;
+    }
+    for (;;) {
+      if (sp == 0) return;
+      const Entry e = stack[--sp];
+      if (e.t <= hit.t * kWideCullMargin) {
+        ref = e.ref;
+        break;
+      }
+    }
+  }
+}
+
+/// One ray as trace_ray (leaf.h) runs it: validity, re-basing, running tmax, miss convention.
+template <bool AnyHit, bool Stats>
+inline Hit trace_one(const WideBvhView& v, const RebaseFrame& frame, const Ray& given, TraversalStats* stats) {
+  Hit hit = miss_hit();
+  TraversalStats st;
+  if (ray_is_valid(given)) {
+    Ray ray = given;
+    const float shift = rebase_ray(frame, ray);
+    hit.t = ray.tmax;
+    const RayLanes r(ray);
+    traverse<AnyHit, Stats>(v, r, ray, hit, st);
+    hit.t = hit.valid() ? unrebase_t(hit.t, shift) : INFINITY;
+  }
+  if (Stats) *stats = st;
+  return hit;
+}
+
+template <bool AnyHit, bool Stats>
+void trace_batch(const WideBvhView& v, const RebaseFrame& frame, const Ray* rays, size_t n, Hit* hits, uint8_t* occ,
+                 TraversalStats* stats) {
+  for (size_t i = 0; i < n; ++i) {
+    const Hit h = trace_one<AnyHit, Stats>(v, frame, rays[i], Stats ? stats + i : nullptr);
+    if (AnyHit) occ[i] = h.valid();
+    else hits[i] = h;
+  }
+}
+
+void trace(const WideBvhView& v, const RebaseFrame& frame, bool any_hit, const Ray* rays, size_t n, Hit* hits,
+           uint8_t* occ, TraversalStats* stats) {
+  if (any_hit) stats ? trace_batch<true, true>(v, frame, rays, n, hits, occ, stats) : trace_batch<true, false>(v, frame, rays, n, hits, occ, stats);
+  else stats ? trace_batch<false, true>(v, frame, rays, n, hits, occ, stats) : trace_batch<false, false>(v, frame, rays, n, hits, occ, stats);
+}
+
+#undef CT_WIDE_INLINE
