@@ -132,7 +132,8 @@ def device_tables(recs):
         for r in sorted(rs, key=lambda r: (r["scene"], accel_key(r["accel"]), accel_name(r), r["variant"], r.get("kernel_variant") or "",
                                            kind_key(r["ray_kind"]), r["width"])):
             threads = r["card"].rsplit(",", 1)[-1].replace("threads", "").strip() if device == "cpu" else "—"
-            row = [r["scene"], fmt(r["triangles"]), accel_name(r), r["variant"]]
+            variant = r["variant"] + (f' ({r["cpu_traversal"]} traversal)' if r.get("cpu_traversal") and r["accel"] == "bvh" else "")
+            row = [r["scene"], fmt(r["triangles"]), accel_name(r), variant]
             row += [r.get("kernel_variant") or "—"] if has_kv else []
             row += [r["ray_kind"], f'{r["width"]}×{r["height"]}', fmt(r["rays"]), threads, fmt(r["ms_median"], 2),
                     rate_str(r.get("mrays_per_s")), fmt(r.get("nodes_per_ray"), 1), fmt(r.get("prims_per_ray"), 1)]
@@ -214,6 +215,41 @@ def peer_section(recs):
                           "agreement", "cutrace CUDA best Mrays/s (structure · variant)", "CUDA ÷ peer", "CUDA rays matched by", "commit",
                           "file"]), ""]
     return lines
+
+
+def cpu_traversal_section(recs):
+    """cutrace's CPU bvh traversals on the same rays and card: the scalar reference (records without
+    the cpu_traversal field predate the wide path and ran it) beside the wide SIMD path, and the
+    fastest validated Embree configuration on those rays."""
+    cpu = [r for r in recs if r["device"] == "cpu" and r["accel"] == "bvh" and r.get("mrays_per_s")]
+    wide = [r for r in cpu if r.get("cpu_traversal", "scalar") != "scalar"]
+    peers = best_peer(recs)
+    rows = []
+    for w in sorted(latest(wide, lambda r: (r["card"], r["scene"], r["ray_kind"], r["width"], r["height"])).values(),
+                    key=lambda r: (r["card"], r["scene"], kind_key(r["ray_kind"]))):
+        scalar = [r for r in cpu if r.get("cpu_traversal", "scalar") == "scalar" and r["card"] == w["card"] and same_rays(r, w)]
+        s_rec = max(scalar, key=lambda r: r["date"], default=None)
+        p = max((r for r in peers if r["card"] == w["card"] and same_rays(r, w)), key=lambda r: r["mrays_per_s"], default=None)
+        isa = next((part.split(" ")[1] for part in w.get("build_details", "").split("; ") if part.startswith("CPU traversal: 8-wide")), "—")
+        rows.append([w["scene"], w["ray_kind"], f'{w["width"]}×{w["height"]}', card_short(w["card"]),
+                     w["card"].rsplit(",", 1)[-1].strip(), isa,
+                     rate_str(s_rec["mrays_per_s"]) if s_rec else "—", rate_str(w["mrays_per_s"]),
+                     f'{w["mrays_per_s"] / s_rec["mrays_per_s"]:.2f}×' if s_rec else "—",
+                     fmt(s_rec.get("nodes_per_ray"), 1) if s_rec else "—", fmt(w.get("nodes_per_ray"), 1),
+                     fmt(w.get("prims_per_ray"), 1),
+                     f'{rate_str(p["mrays_per_s"])} ({p["variant"].split(" ", 1)[-1]})' if p else "—",
+                     f'{w["mrays_per_s"] / p["mrays_per_s"]:.2f}×' if p else "—", w["commit"], w["_file"]])
+    lines = ["## CPU traversal: scalar binary BVH vs the 8-wide SIMD BVH", "",
+             "The CPU backend's `bvh` queries with `--cpu-traversal scalar` (bvh.h's one-ray binary traversal,",
+             "the reference) and with the default wide path (accel/bvh_wide_cpu.h; the instruction set the",
+             "record's build details name), on the same rays and card; Embree's fastest validated configuration on",
+             "those rays where a peer record exists. Nodes per ray count binary nodes for the scalar path and",
+             "8-wide nodes for the wide one; prims per ray are triangle tests (lanes holding a triangle).", ""]
+    if not rows:
+        return lines + ["No records with the wide CPU traversal yet.", ""]
+    return lines + [table(rows, ["scene", "rays", "image", "CPU", "threads", "ISA", "scalar Mrays/s", "wide Mrays/s",
+                                 "wide ÷ scalar", "scalar nodes/ray", "wide nodes/ray", "wide prims/ray",
+                                 "Embree best Mrays/s", "wide ÷ Embree", "commit", "file"]), ""]
 
 
 # ---- the issue's targets and the lecture's analyses, from the records ----------------------------
@@ -521,6 +557,7 @@ def main():
             lines += [f"**{title}**", "", f"![{title}]({rel})", ""]
     lines += analyses_section(recs)
     lines += peer_section(recs)
+    lines += cpu_traversal_section(recs)
     lines += device_tables(recs)
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     tmp = a.out + ".tmp"

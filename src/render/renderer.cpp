@@ -5,10 +5,12 @@
 #include <chrono>
 #include <thread>
 
+#include "builders/bvh_wide_cpu_builder.h"
 #include "cutrace/core/error.h"
 #include "cutrace/trace/dispatch.h"
 #include "render/render_setup.h"
 #include "cutrace/core/parallel.h"
+#include "trace/cpu/wide_kernels.h"
 
 namespace cutrace {
 namespace {
@@ -27,6 +29,15 @@ struct HostTrace {
   bool occluded(const Ray& r) const { return trace_ray<Accel, A, true, false>(view, prims, rebase, r, nullptr).valid(); }
 };
 
+/// The wide CPU BVH's per-ray queries (src/trace/cpu/wide_kernels.h).
+struct WideHostTrace {
+  CpuIsa isa;
+  WideBvhView view;
+  RebaseFrame rebase;
+  Hit closest(const Ray& r) const { return wide_trace_ray(isa, view, rebase, false, r); }
+  bool occluded(const Ray& r) const { return wide_trace_ray(isa, view, rebase, true, r).valid(); }
+};
+
 Image render_cpu(const ShadingData& data, const CameraFrame& frame,
                  const RenderOptions& opt, RenderStats& stats) {
   Image img(frame.width, frame.height);
@@ -35,10 +46,7 @@ Image render_cpu(const ShadingData& data, const CameraFrame& frame,
   std::atomic<uint32_t> rows_done{0};
   const auto caller = std::this_thread::get_id();
   const auto t0 = Clock::now();
-  dispatch_render_tracer(data.accel, opt.trace.triangle, [&](auto accel_tag, auto algo_tag) {
-    using Accel = typename decltype(accel_tag)::type;
-    const HostTrace<Accel, decltype(algo_tag)::value> tracer{
-        data.accel.view_as<typename Accel::View>(data.accel.blob.data()), data.accel.prims.data(), data.accel.rebase};
+  auto render_rows = [&](const auto& tracer) {
     parallel_for(frame.height, 1, opt.trace.threads, [&](size_t y0, size_t y1) {
       for (size_t y = y0; y < y1; ++y) {
         uint32_t count = 0;
@@ -49,7 +57,19 @@ Image render_cpu(const ShadingData& data, const CameraFrame& frame,
         if (opt.progress && std::this_thread::get_id() == caller) opt.progress(double(done) / frame.height);
       }
     });
-  });
+  };
+  if (data.accel.kind == AccelKind::Bvh && opt.trace.cpu_traversal != CpuTraversal::Scalar) {
+    // the CPU backend's default for bvh: the 8-wide SIMD layout (accel/bvh_wide_cpu.h)
+    const CpuIsa isa = resolve_cpu_isa(opt.trace.cpu_traversal);
+    const WideBvhCpu wide = build_wide_bvh_cpu(data.accel.view_as<BvhView>(data.accel.blob.data()), data.accel.prims.data());
+    render_rows(WideHostTrace{isa, wide.view(data.accel.prims.data()), data.accel.rebase});
+  } else {
+    dispatch_render_tracer(data.accel, opt.trace.triangle, [&](auto accel_tag, auto algo_tag) {
+      using Accel = typename decltype(accel_tag)::type;
+      render_rows(HostTrace<Accel, decltype(algo_tag)::value>{
+          data.accel.view_as<typename Accel::View>(data.accel.blob.data()), data.accel.prims.data(), data.accel.rebase});
+    });
+  }
   stats.render_ms = ms_since(t0);
   stats.rays = rays.load();
   return img;

@@ -14,6 +14,7 @@
 
 #include "builders/bvh_wide_cpu_builder.h"
 #include "cutrace/core/error.h"
+#include "cutrace/render/renderer.h"
 #include "cutrace/scene/loaders.h"
 #include "cutrace/scene/procedural.h"
 #include "cutrace/trace/tracer.h"
@@ -240,4 +241,21 @@ TEST(WideBvhOptions, ParsingAndMisuse) {
   else EXPECT_THROW(Tracer(s, opt), Error);
   EXPECT_TRUE(cpu_isa_supported(CpuIsa::Portable));
   EXPECT_TRUE(cpu_isa_supported(best_cpu_isa()));
+}
+
+TEST(WideBvhRender, RendererUsesItAndMatchesBruteForcePixelForPixel) {
+  const Scene s = load_scene(test::scene_path("cornell_box/CornellBox-Sphere.obj"));
+  RenderOptions opt;
+  opt.width = 64;
+  opt.height = 48;
+  opt.trace.accel = AccelKind::Brute;
+  const Image ref = render(s, opt);
+  for (CpuTraversal trav : traversals()) {
+    if (trav == CpuTraversal::Scalar) continue;  // held to the tolerance only (above)
+    opt.trace.accel = AccelKind::Bvh;
+    opt.trace.cpu_traversal = trav;
+    const Image img = render(s, opt);
+    ASSERT_EQ(img.pixels.size(), ref.pixels.size());
+    EXPECT_EQ(std::memcmp(img.pixels.data(), ref.pixels.data(), ref.pixels.size() * sizeof(Vec3f)), 0) << to_string(trav);
+  }
 }

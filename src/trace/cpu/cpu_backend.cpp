@@ -23,11 +23,7 @@ class CpuBackend final : public Backend {
     const bool wide = built_.kind == AccelKind::Bvh && opt.cpu_traversal != CpuTraversal::Scalar &&
                       opt.kernel != TraceKernel::Wavefront;
     if (!wide) return;
-    isa_ = opt.cpu_traversal == CpuTraversal::Avx2       ? CpuIsa::Avx2
-           : opt.cpu_traversal == CpuTraversal::Portable ? CpuIsa::Portable
-                                                         : best_cpu_isa();
-    if (!cpu_isa_supported(isa_))
-      throw Error(std::string("the CPU traversal '") + to_string(isa_) + "' is not supported by this CPU or build");
+    isa_ = resolve_cpu_isa(opt.cpu_traversal);
     const auto t0 = std::chrono::steady_clock::now();
     wide_ = build_wide_bvh_cpu(built_.view_as<BvhView>(built_.blob.data()), built_.prims.data());
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();

@@ -6,6 +6,9 @@
 
 #include <cmath>
 #include <cstring>
+#include <string>
+
+#include "cutrace/core/error.h"
 
 #if defined(__x86_64__)
 #include <immintrin.h>
@@ -77,6 +80,13 @@ const char* to_string(CpuIsa isa) {
   return "portable";
 }
 
+CpuIsa resolve_cpu_isa(CpuTraversal t) {
+  const CpuIsa isa = t == CpuTraversal::Avx2 ? CpuIsa::Avx2 : t == CpuTraversal::Portable ? CpuIsa::Portable : best_cpu_isa();
+  if (!cpu_isa_supported(isa))
+    throw Error(std::string("the CPU traversal '") + to_string(isa) + "' is not supported by this CPU or build");
+  return isa;
+}
+
 void wide_trace(CpuIsa isa, const WideBvhView& v, const RebaseFrame& frame, bool any_hit, const Ray* rays, size_t n,
                 Hit* hits, uint8_t* occ, TraversalStats* stats) {
 #if CT_WIDE_X86
@@ -84,6 +94,14 @@ void wide_trace(CpuIsa isa, const WideBvhView& v, const RebaseFrame& frame, bool
 #endif
   (void)isa;
   wide_portable::trace(v, frame, any_hit, rays, n, hits, occ, stats);
+}
+
+Hit wide_trace_ray(CpuIsa isa, const WideBvhView& v, const RebaseFrame& frame, bool any_hit, const Ray& ray) {
+#if CT_WIDE_X86
+  if (isa == CpuIsa::Avx2) return wide_avx2::trace_ray(v, frame, any_hit, ray);
+#endif
+  (void)isa;
+  return wide_portable::trace_ray(v, frame, any_hit, ray);
 }
 
 }  // namespace cutrace

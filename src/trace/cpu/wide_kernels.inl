@@ -72,9 +72,8 @@ struct RayLanes {
 CT_WIDE_INLINE unsigned hit_children(const WideNode& n, const RayLanes& r, float tmax, F8* t_enter) {
   F8 t0 = splat8(r.tmin), t1 = splat8(tmax);
   for (int a = 0; a < 3; ++a) {
-    const F8 lo = load8(n.lo[a]), hi = load8(n.hi[a]);
-    const F8 tn = ((r.neg[a] ? hi : lo) - r.org[a]) * r.inv[a];
-    const F8 tf = ((r.neg[a] ? lo : hi) - r.org[a]) * r.inv_far[a];
+    const F8 tn = (load8(r.neg[a] ? n.hi[a] : n.lo[a]) - r.org[a]) * r.inv[a];
+    const F8 tf = (load8(r.neg[a] ? n.lo[a] : n.hi[a]) - r.org[a]) * r.inv_far[a];
     t0 = vmax(tn, t0);
     t1 = vmin(tf, t1);
   }
@@ -246,6 +245,10 @@ void trace(const WideBvhView& v, const RebaseFrame& frame, bool any_hit, const R
            uint8_t* occ, TraversalStats* stats) {
   if (any_hit) stats ? trace_batch<true, true>(v, frame, rays, n, hits, occ, stats) : trace_batch<true, false>(v, frame, rays, n, hits, occ, stats);
   else stats ? trace_batch<false, true>(v, frame, rays, n, hits, occ, stats) : trace_batch<false, false>(v, frame, rays, n, hits, occ, stats);
+}
+
+Hit trace_ray(const WideBvhView& v, const RebaseFrame& frame, bool any_hit, const Ray& ray) {
+  return any_hit ? trace_one<true, false>(v, frame, ray, nullptr) : trace_one<false, false>(v, frame, ray, nullptr);
 }
 
 #undef CT_WIDE_INLINE
