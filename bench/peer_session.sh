@@ -5,8 +5,11 @@
 #   2. embree_peer on each saved rays file: Embree's figures, its answers checked against cutrace's;
 #   3. where a GPU is usable and cutrace has CUDA: cutrace bench --device cuda on the same views,
 #      its rays compared byte for byte with the CPU run's (the "same rays" of the peers plot).
-# Result files in OUT (at most four): cutrace-cpu.jsonl, embree-cpu.jsonl, cutrace-cuda.jsonl,
-# session.log. Copy the .jsonl files to bench/results/ and run bench/report.py.
+#   cutrace's CPU queries use its default traversal of bvh, the 8-wide SIMD BVH (CPU_TRAVERSAL=auto:
+#   the widest instruction set the CPU runs); SCALAR=1 also measures the scalar reference traversal
+#   on the same rays (cutrace-cpu-scalar.jsonl), for the before/after table of bench/report.py.
+# Result files in OUT (at most five): cutrace-cpu.jsonl, cutrace-cpu-scalar.jsonl, embree-cpu.jsonl,
+# cutrace-cuda.jsonl, session.log. Copy the .jsonl files to bench/results/ and run bench/report.py.
 #
 #   bench/peer_session.sh BIN_DIR SCENES_DIR OUT_DIR [COMMIT]
 #     BIN_DIR     the folder bench/peers/stage.sh made: cutrace, embree_peer, lib/
@@ -14,9 +17,10 @@
 #   Environment (defaults): THREADS=16 WIDTH=1920 HEIGHT=1080 VIEWS=conference,dragon
 #     KINDS=primary,shadow,ao,diffuse ACCEL=bvh RUNS=10 PEER_APIS=1,8,16,1M PEER_QUALITIES=high,medium
 #     PEER_ROBUST=on CUDA=auto|on|off WORK=<temporary folder for the rays> KEEP_RAYS=0
+#     CPU_TRAVERSAL=auto|avx2|portable SCALAR=0
 set -uo pipefail
 if [ $# -lt 3 ]; then
-  sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'
+  sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//'
   exit 2
 fi
 [ -d "$1" ] || { echo "peer_session: error: BIN_DIR $1 is not a folder (stage it with bench/peers/stage.sh DEST)" >&2; exit 1; }
@@ -28,7 +32,7 @@ COMMIT=${4:-}
 THREADS=${THREADS:-16} WIDTH=${WIDTH:-1920} HEIGHT=${HEIGHT:-1080}
 VIEWS=${VIEWS:-conference,dragon} KINDS=${KINDS:-primary,shadow,ao,diffuse} ACCEL=${ACCEL:-bvh} RUNS=${RUNS:-10}
 PEER_APIS=${PEER_APIS:-1,8,16,1M} PEER_QUALITIES=${PEER_QUALITIES:-high,medium} PEER_ROBUST=${PEER_ROBUST:-on}
-CUDA=${CUDA:-auto}
+CUDA=${CUDA:-auto} CPU_TRAVERSAL=${CPU_TRAVERSAL:-auto} SCALAR=${SCALAR:-0}
 
 mkdir -p "$OUT" || { echo "peer_session: error: cannot create $OUT" >&2; exit 1; }
 OUT=$(cd "$OUT" && pwd)
@@ -44,7 +48,8 @@ run() {  # prints the command, runs it with its output in the log; returns its e
 
 say "== peer session $(date -u +%Y-%m-%dT%H:%M:%SZ) on $(uname -n)"
 say "binaries: $BIN   scenes: $SCENES   out: $OUT"
-say "threads $THREADS, ${WIDTH}x$HEIGHT, views $VIEWS, kinds $KINDS, accel $ACCEL, runs $RUNS"
+say "threads $THREADS, ${WIDTH}x$HEIGHT, views $VIEWS, kinds $KINDS, accel $ACCEL, runs $RUNS, CPU traversal $CPU_TRAVERSAL (scalar reference too: $SCALAR)"
+say "CPU flags: $(grep -m1 '^flags' /proc/cpuinfo | grep -o -w 'avx2\|fma\|avx512f\|avx512vl' | sort -u | tr '\n' ' ')"
 say "CPU: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2-) ; $(nproc) hardware threads available ; $(ldd --version 2>&1 | head -1)"
 [ -f "$BIN/MANIFEST.txt" ] && sed 's/^/  manifest: /' "$BIN/MANIFEST.txt" | head -4 | tee -a "$LOG"
 [ "$(nproc)" -ge "$THREADS" ] || say "peer_session: warning: only $(nproc) hardware threads for THREADS=$THREADS"
@@ -91,9 +96,16 @@ status=0
 
 # ---- 1. cutrace on the CPU, saving the rays and its answers
 say "== 1. cutrace bench on the CPU ($THREADS threads), saving the rays"
+if [ "$SCALAR" = 1 ]; then
+  run "$BIN/cutrace" bench --scenes-dir "$SCENES" --scene "$VIEWS" --ray-kind "$KINDS" --accel "$ACCEL" --device cpu \
+      --threads "$THREADS" --width "$WIDTH" --height "$HEIGHT" --runs "$RUNS" --cpu-traversal scalar \
+      --out "$OUT/cutrace-cpu-scalar.jsonl" "${commit_arg[@]}"
+  rc=$?
+  [ $rc = 0 ] || { say "peer_session: WARNING: cutrace bench with the scalar traversal exited $rc"; status=$((status ? status : rc)); }
+fi
 run "$BIN/cutrace" bench --scenes-dir "$SCENES" --scene "$VIEWS" --ray-kind "$KINDS" --accel "$ACCEL" --device cpu \
     --threads "$THREADS" --width "$WIDTH" --height "$HEIGHT" --runs "$RUNS" --save-rays "$WORK/rays" \
-    --out "$OUT/cutrace-cpu.jsonl" "${commit_arg[@]}"
+    --cpu-traversal "$CPU_TRAVERSAL" --out "$OUT/cutrace-cpu.jsonl" "${commit_arg[@]}"
 rc=$?
 case $rc in
   0) ;;

@@ -230,7 +230,7 @@ def cpu_traversal_section(recs):
         scalar = [r for r in cpu if r.get("cpu_traversal", "scalar") == "scalar" and r["card"] == w["card"] and same_rays(r, w)]
         s_rec = max(scalar, key=lambda r: r["date"], default=None)
         p = max((r for r in peers if r["card"] == w["card"] and same_rays(r, w)), key=lambda r: r["mrays_per_s"], default=None)
-        isa = next((part.split(" ")[1] for part in w.get("build_details", "").split("; ") if part.startswith("CPU traversal: 8-wide")), "—")
+        isa = next((part.split(" ")[3] for part in w.get("build_details", "").split("; ") if part.startswith("CPU traversal: 8-wide")), "—")
         rows.append([w["scene"], w["ray_kind"], f'{w["width"]}×{w["height"]}', card_short(w["card"]),
                      w["card"].rsplit(",", 1)[-1].strip(), isa,
                      rate_str(s_rec["mrays_per_s"]) if s_rec else "—", rate_str(w["mrays_per_s"]),
@@ -244,7 +244,11 @@ def cpu_traversal_section(recs):
              "the reference) and with the default wide path (accel/bvh_wide_cpu.h; the instruction set the",
              "record's build details name), on the same rays and card; Embree's fastest validated configuration on",
              "those rays where a peer record exists. Nodes per ray count binary nodes for the scalar path and",
-             "8-wide nodes for the wide one; prims per ray are triangle tests (lanes holding a triangle).", ""]
+             "8-wide nodes for the wide one; prims per ray are triangle tests (lanes holding a triangle).",
+             "`SCALAR=1 bench/peer_session.sh BIN_DIR SCENES_DIR OUT_DIR` measures all three on a machine.",
+             "The 2-core CI machine's records (`ci-machine-*`) were taken while other jobs shared its two cores",
+             "(load average about 18): each figure there is a fraction of a core, varies by up to about 2× between",
+             "runs, and 2 threads gained nothing over 1; compare rows of one run only.", ""]
     if not rows:
         return lines + ["No records with the wide CPU traversal yet.", ""]
     return lines + [table(rows, ["scene", "rays", "image", "CPU", "threads", "ISA", "scalar Mrays/s", "wide Mrays/s",
