@@ -1,7 +1,7 @@
 // Binned SAH BVH builder (Wald 2007, "On fast Construction of SAH-based Bounding Volume
 // Hierarchies"): at every node the centroids are binned along each axis into kBins bins and the
 // cheapest bin boundary by the surface area heuristic is taken (the three axes binned in one pass
-// over the primitives). Subtrees of large nodes are built on separate threads; the bounds and bins
+// over the primitive records, which are partitioned in place). Subtrees of large nodes are built on separate threads; the bounds and bins
 // of large nodes (the top of the tree, where few subtrees exist yet) are computed in chunks on the
 // worker pool (core/parallel.h). The result is flattened into depth-first order with escape indices (bvh.h).
 #include "builders/bvh_builder.h"
@@ -31,19 +31,25 @@ struct TempNode {
   uint32_t first = 0, count = 0; // primitive range (leaf, count > 0)
 };
 
+/// A primitive as the build reads it: box, centroid and input index side by side, partitioned in
+/// place, so every pass over a node's range reads memory in order (no indirection through order[]).
+struct PrimRef {
+  Aabb box;
+  Vec3f centroid;
+  uint32_t index;
+};
+
 struct Builder {
-  const std::vector<Aabb>& boxes;
-  std::vector<Vec3f> centroids;
-  std::vector<uint32_t>& order;
+  std::vector<PrimRef> refs;
   const BuildOptions& opt;
   std::vector<TempNode> nodes;
   std::atomic<uint32_t> next_node{1};
   std::atomic<uint32_t> max_depth{0};
   std::atomic<int> spare_threads{0};
 
-  Builder(const std::vector<Aabb>& b, std::vector<uint32_t>& o, const BuildOptions& op) : boxes(b), order(o), opt(op) {
-    centroids.resize(b.size());
-    for (size_t i = 0; i < b.size(); ++i) centroids[i] = b[i].center();
+  Builder(const std::vector<Aabb>& b, const BuildOptions& op) : opt(op) {
+    refs.resize(b.size());
+    for (size_t i = 0; i < b.size(); ++i) refs[i] = PrimRef{b[i], b[i].center(), uint32_t(i)};
     nodes.resize(std::max<size_t>(1, 2 * b.size()));
     const unsigned hw = op.threads ? op.threads : std::max(1u, std::thread::hardware_concurrency());
     spare_threads = int(hw) - 1;
@@ -76,11 +82,11 @@ struct Builder {
   };
   void bin_range(uint32_t begin, uint32_t end, const Aabb& cbox, const float* scale, Bins& out) const {
     for (uint32_t i = begin; i < end; ++i) {
-      const uint32_t p = order[i];
+      const PrimRef& p = refs[i];
       for (int axis = 0; axis < 3; ++axis) {
         if (!(scale[axis] > 0.f)) continue;
-        const int b = bin_of(centroids[p][axis], cbox.lo[axis], scale[axis]);
-        out.box[axis][b].extend(boxes[p]);
+        const int b = bin_of(p.centroid[axis], cbox.lo[axis], scale[axis]);
+        out.box[axis][b].extend(p.box);
         ++out.count[axis][b];
       }
     }
@@ -160,8 +166,8 @@ struct Builder {
     while (depth > d && !max_depth.compare_exchange_weak(d, depth)) {}
     const Bounds bounds = reduce_range<Bounds>(begin, end, [&](uint32_t b, uint32_t e, Bounds& out) {
       for (uint32_t i = b; i < e; ++i) {
-        out.box.extend(boxes[order[i]]);
-        out.cbox.extend(centroids[order[i]]);
+        out.box.extend(refs[i].box);
+        out.cbox.extend(refs[i].centroid);
       }
     });
     const Aabb box = bounds.box, cbox = bounds.cbox;
@@ -181,10 +187,10 @@ struct Builder {
       if (s.axis >= 0 && n <= kBvhMaxLeafSize && split_cost >= kIntersectCost * n) return make_leaf(idx, begin, end);
       if (s.axis >= 0) {
         const float scale = kBins / ext[s.axis];
-        const auto it = std::partition(order.begin() + begin, order.begin() + end, [&](uint32_t p) {
-          return bin_of(centroids[p][s.axis], cbox.lo[s.axis], scale) <= s.bin;
+        const auto it = std::partition(refs.begin() + begin, refs.begin() + end, [&](const PrimRef& p) {
+          return bin_of(p.centroid[s.axis], cbox.lo[s.axis], scale) <= s.bin;
         });
-        mid = uint32_t(it - order.begin());
+        mid = uint32_t(it - refs.begin());
       }
     }
     if (mid == begin || mid == end) {
@@ -192,8 +198,8 @@ struct Builder {
       // coincident centroids or the depth limit: split the range in half along the widest axis
       const int axis = max_abs_axis(ext);
       mid = begin + n / 2;
-      std::nth_element(order.begin() + begin, order.begin() + mid, order.begin() + end,
-                       [&](uint32_t a, uint32_t b) { return centroids[a][axis] < centroids[b][axis]; });
+      std::nth_element(refs.begin() + begin, refs.begin() + mid, refs.begin() + end,
+                       [&](const PrimRef& a, const PrimRef& b) { return a.centroid[axis] < b.centroid[axis]; });
     }
     const uint32_t l = alloc_pair();
     nodes[idx].left = l;
@@ -269,8 +275,9 @@ BvhBuildResult build_bvh(const std::vector<Aabb>& boxes, const BuildOptions& opt
   r.order.resize(boxes.size());
   for (uint32_t i = 0; i < boxes.size(); ++i) r.order[i] = i;
   if (boxes.empty()) return r;
-  Builder b(boxes, r.order, opt);
+  Builder b(boxes, opt);
   b.build(0, 0, uint32_t(boxes.size()), 1);
+  for (size_t i = 0; i < boxes.size(); ++i) r.order[i] = b.refs[i].index;
   const uint32_t used = b.next_node.load();
   r.nodes.resize(used);
   const double root_area = b.nodes[0].box.area();
