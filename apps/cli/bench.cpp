@@ -162,6 +162,7 @@ int run_bench(const BenchOptions& o) {
   }
   if (tile_orders.empty()) tile_orders.push_back(true);
   const TriangleAlgo algo = parse_triangle_algo(o.triangle);
+  const CpuTraversal cpu_traversal = parse_cpu_traversal(o.cpu_traversal);
   if (o.runs < 1) throw Error("--runs must be at least 1");
   const std::string card = device == DeviceKind::Cuda ? cuda_device_description() : cpu_description(o.threads);
   if (device == DeviceKind::Cuda) {
@@ -206,6 +207,8 @@ int run_bench(const BenchOptions& o) {
       opt.build.threads = o.threads;
       opt.build.bvh_builder = builder;
       opt.threads = o.threads;
+      if (device == DeviceKind::Cpu && accel == AccelKind::Bvh && kernel != TraceKernel::Wavefront)
+        opt.cpu_traversal = cpu_traversal;
       const auto t_build = Clock::now();
       Tracer tracer(scene, opt);
       const double setup_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_build).count();
@@ -273,6 +276,7 @@ int run_bench(const BenchOptions& o) {
         rec["triangle_test"] = to_string(opt.triangle);
         rec["ray_order"] = tiled ? "tiles" : "rows";
         rec["device"] = to_string(device);
+        if (device == DeviceKind::Cpu) rec["cpu_traversal"] = to_string(opt.cpu_traversal);
         rec["card"] = card;
         rec["width"] = o.width;
         rec["height"] = o.height;
@@ -363,6 +367,10 @@ Command add_bench_command(CLI::App& app) {
   cmd->add_option("--ray-order", bo->ray_orders, "Comma-separated orders primary rays are traced in on the GPU: tiles (8x4 pixels per warp), rows")
       ->capture_default_str();
   cmd->add_option("--device", bo->device, "cuda or cpu")->capture_default_str();
+  cmd->add_option("--cpu-traversal", bo->cpu_traversal,
+                  "CPU traversal of bvh: auto (8-wide SIMD, widest instruction set), scalar (the reference), "
+                  "portable, avx2")
+      ->capture_default_str();
   cmd->add_option("--triangle", bo->triangle, "ray-triangle test")->capture_default_str();
   cmd->add_option("--width", bo->width, "Image width")->capture_default_str()->check(image_side_range());
   cmd->add_option("--height", bo->height, "Image height")->capture_default_str()->check(image_side_range());

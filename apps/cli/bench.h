@@ -17,6 +17,7 @@ struct BenchOptions {
   /// comma-separated orders primary rays are traced in: `tiles` (an 8×4 pixel tile per warp,
   /// TraceOptions::image_width) or `rows` (ray i on thread i); other kinds are not images: rows
   std::string ray_orders = "tiles";
+  std::string cpu_traversal = "auto";  ///< CPU traversal of bvh (CpuTraversal)
   std::string device = "cuda";
   std::string triangle = "watertight";
   uint32_t width = 1920, height = 1080;

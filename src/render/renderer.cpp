@@ -9,10 +9,12 @@
 #include <thread>
 
 #include "cutrace/builders/structure_file.h"
+#include "builders/bvh_wide_cpu_builder.h"
 #include "cutrace/core/error.h"
 #include "cutrace/trace/dispatch.h"
 #include "render/render_setup.h"
 #include "cutrace/core/parallel.h"
+#include "trace/cpu/wide_kernels.h"
 
 namespace cutrace {
 namespace {
@@ -29,6 +31,15 @@ struct HostTrace {
   RebaseFrame rebase;
   Hit closest(const Ray& r) const { return trace_ray<Accel, A, false, false>(view, prims, rebase, r, nullptr); }
   bool occluded(const Ray& r) const { return trace_ray<Accel, A, true, false>(view, prims, rebase, r, nullptr).valid(); }
+};
+
+/// The wide CPU BVH's per-ray queries (src/trace/cpu/wide_kernels.h).
+struct WideHostTrace {
+  CpuIsa isa;
+  WideBvhView view;
+  RebaseFrame rebase;
+  Hit closest(const Ray& r) const { return wide_trace_ray(isa, view, rebase, false, r); }
+  bool occluded(const Ray& r) const { return wide_trace_ray(isa, view, rebase, true, r).valid(); }
 };
 
 /// Per-pixel accumulators of a progressive render.
@@ -63,10 +74,7 @@ void render_cpu(const ShadingData& data, const PixelParams& P, const RenderOptio
   const auto caller = std::this_thread::get_id();
   const auto t0 = Clock::now();
   uint32_t done = 0;
-  dispatch_render_tracer(data.accel, opt.trace.triangle, [&](auto accel_tag, auto algo_tag) {
-    using Accel = typename decltype(accel_tag)::type;
-    const HostTrace<Accel, decltype(algo_tag)::value> tracer{
-        data.accel.view_as<typename Accel::View>(data.accel.blob.data()), data.accel.prims.data(), data.accel.rebase};
+  auto render_passes = [&](const auto& tracer) {
     while (done < spp) {
       const uint32_t n = next_pass_samples(done, spp);
       std::atomic<uint32_t> rows_done{0};
@@ -83,7 +91,19 @@ void render_cpu(const ShadingData& data, const PixelParams& P, const RenderOptio
       done += n;
       if (opt.time_limit_s > 0.0 && ms_since(t0) >= opt.time_limit_s * 1e3) break;
     }
-  });
+  };
+  if (data.accel.kind == AccelKind::Bvh && opt.trace.cpu_traversal != CpuTraversal::Scalar) {
+    // the CPU backend's default for bvh: the 8-wide SIMD layout (accel/bvh_wide_cpu.h)
+    const CpuIsa isa = resolve_cpu_isa(opt.trace.cpu_traversal);
+    const WideBvhCpu wide = build_wide_bvh_cpu(data.accel.view_as<BvhView>(data.accel.blob.data()), data.accel.prims.data());
+    render_passes(WideHostTrace{isa, wide.view(data.accel.prims.data()), data.accel.rebase});
+  } else {
+    dispatch_render_tracer(data.accel, opt.trace.triangle, [&](auto accel_tag, auto algo_tag) {
+      using Accel = typename decltype(accel_tag)::type;
+      render_passes(HostTrace<Accel, decltype(algo_tag)::value>{
+          data.accel.view_as<typename Accel::View>(data.accel.blob.data()), data.accel.prims.data(), data.accel.rebase});
+    });
+  }
   stats.render_ms = ms_since(t0);
   stats.rays = rays.load();
   stats.spp = done;
