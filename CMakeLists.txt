@@ -50,7 +50,7 @@ target_include_directories(cutrace_lib PUBLIC include PRIVATE src)
 target_compile_definitions(cutrace_lib PUBLIC CUTRACE_HAS_CUDA=${CUTRACE_HAS_CUDA})
 target_link_libraries(cutrace_lib PUBLIC Threads::Threads PRIVATE nlohmann_json::nlohmann_json ZLIB::ZLIB)
 target_compile_options(cutrace_lib PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${CUTRACE_WARNINGS}>
-                       $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -lineinfo -Xptxas=-warn-spills --fmad=false>)
+                       $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr --extended-lambda -lineinfo -Xptxas=-warn-spills --fmad=false>)
 set_target_properties(cutrace_lib PROPERTIES POSITION_INDEPENDENT_CODE ON CUDA_SEPARABLE_COMPILATION OFF)
 if(CUTRACE_HAS_CUDA)
   find_package(CUDAToolkit REQUIRED)

@@ -2,9 +2,11 @@
 // Internal backend interface behind cutrace::Tracer; one implementation per device.
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <vector>
 
+#include "cutrace/accel/faces.h"
 #include "cutrace/trace/tracer.h"
 
 namespace cutrace {
@@ -13,14 +15,47 @@ class Backend {
  public:
   virtual ~Backend() = default;
   /// Host arrays (the CUDA backend stages them through device buffers).
-  virtual void trace(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, TraversalStats* stats,
-                     TraceTiming& timing) = 0;
+  virtual void closest_hit(const Ray* rays, size_t n, Hit* hits, TraversalStats* stats, TraceTiming& timing) = 0;
+  virtual void any_hit(const Ray* rays, size_t n, uint8_t* occ, TraversalStats* stats, TraceTiming& timing) = 0;
   /// Device arrays (CUDA only).
-  virtual void trace_device(bool any_hit, const Ray* d_rays, size_t n, Hit* d_hits, uint8_t* d_occ,
-                            TraversalStats* d_stats, void* stream, TraceTiming& timing) = 0;
+  virtual void closest_hit_device(const Ray* d_rays, size_t n, Hit* d_hits, TraversalStats* d_stats, void* stream,
+                                  TraceTiming& timing) = 0;
+  virtual void any_hit_device(const Ray* d_rays, size_t n, uint8_t* d_occ, TraversalStats* d_stats, void* stream,
+                              TraceTiming& timing) = 0;
   virtual size_t accel_bytes() const = 0;
   virtual const AccelBuildStats& build_stats() const = 0;
   virtual KernelInfo kernel_info(bool any_hit) const = 0;
+};
+
+/// Triangle normals and spheres in primitive-id order (host), made from the scene by the Tracer.
+struct FaceTable {
+  std::vector<Vec3f> tri_normal;
+  std::vector<Sphere> spheres;
+
+  static FaceTable of(const Scene& scene);
+  FaceView view() const {
+    return {tri_normal.data(), spheres.data(), uint32_t(tri_normal.size()), uint32_t(tri_normal.size() + spheres.size())};
+  }
+};
+
+/// One multi-hit call: the rays (host or device memory) and where it runs.
+struct WalkCall {
+  const Ray* rays;
+  size_t n;
+  bool cull;
+  bool on_device;
+  void* stream;
+};
+
+/// The multi-hit queries of src/trace/walk.h over a backend's closest-hit query.
+class Walker {
+ public:
+  virtual ~Walker() = default;
+  virtual void closest(const WalkCall& c, Hit* out, TraceTiming& timing) = 0;
+  virtual void any(const WalkCall& c, uint8_t* out, TraceTiming& timing) = 0;
+  virtual void count(const WalkCall& c, uint32_t* out, TraceTiming& timing) = 0;
+  virtual void list(const WalkCall& c, uint32_t* splits, const std::function<ListedHit*(size_t)>& allocate,
+                    TraceTiming& timing) = 0;
 };
 
 std::unique_ptr<Backend> make_cpu_backend(BuiltAccel built, const TraceOptions& opt);
@@ -28,6 +63,11 @@ std::unique_ptr<Backend> make_cpu_backend(BuiltAccel built, const TraceOptions& 
 std::unique_ptr<Backend> make_cuda_backend(BuiltAccel built, const TraceOptions& opt);
 /// Builds opt.accel on the GPU (builds_on_device(opt)) over `prims` (id order) and traces there.
 std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPrim> prims, const TraceOptions& opt);
+
+/// The walks on the host (parallel_for over `threads`) over `backend`'s host queries.
+std::unique_ptr<Walker> make_host_walker(Backend& backend, const FaceTable& faces, unsigned threads);
+/// The walks as kernels over `backend`'s device queries (uploads the faces); host arrays are staged.
+std::unique_ptr<Walker> make_device_walker(Backend& backend, const FaceTable& faces);
 
 /// Whether a CUDA Tracer builds its structure on the GPU: bvh, bvh-stackless and cwbvh with the
 /// lbvh or ploc builder.

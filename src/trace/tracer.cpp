@@ -84,8 +84,20 @@ void check_trace_options(const TraceOptions& opt) {
                 to_string(opt.accel) + "' uses the watertight test");
 }
 
+FaceTable FaceTable::of(const Scene& scene) {
+  FaceTable f;
+  const uint32_t nt = scene.num_triangles();
+  f.tri_normal.resize(nt);
+  const auto& p = scene.positions;
+  const auto& ix = scene.indices;
+  for (uint32_t i = 0; i < nt; ++i) f.tri_normal[i] = unit_triangle_normal(p[ix[3 * i]], p[ix[3 * i + 1]], p[ix[3 * i + 2]]);
+  f.spheres = scene.spheres;
+  return f;
+}
+
 Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
   check_trace_options(opt);
+  faces_ = std::make_unique<const FaceTable>(FaceTable::of(scene));
   if (opt.device == DeviceKind::Cuda) {
     std::string why;
     if (!cuda_available(&why)) throw Error("CUDA device requested but none is usable: " + why);
@@ -100,17 +112,57 @@ Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
 Tracer::~Tracer() = default;
 
 void Tracer::closest_hit(const Ray* rays, size_t n, Hit* hits, TraversalStats* stats) {
-  backend_->trace(false, rays, n, hits, nullptr, stats, timing_);
+  backend_->closest_hit(rays, n, hits, stats, timing_);
 }
 void Tracer::any_hit(const Ray* rays, size_t n, uint8_t* occ, TraversalStats* stats) {
-  backend_->trace(true, rays, n, nullptr, occ, stats, timing_);
+  backend_->any_hit(rays, n, occ, stats, timing_);
 }
 void Tracer::closest_hit_device(const Ray* d_rays, size_t n, Hit* d_hits, void* stream, TraversalStats* d_stats) {
-  backend_->trace_device(false, d_rays, n, d_hits, nullptr, d_stats, stream, timing_);
+  backend_->closest_hit_device(d_rays, n, d_hits, d_stats, stream, timing_);
 }
 void Tracer::any_hit_device(const Ray* d_rays, size_t n, uint8_t* d_occ, void* stream, TraversalStats* d_stats) {
-  backend_->trace_device(true, d_rays, n, nullptr, d_occ, d_stats, stream, timing_);
+  backend_->any_hit_device(d_rays, n, d_occ, d_stats, stream, timing_);
 }
+
+Walker& Tracer::walker() {
+  if (!walker_)
+    walker_ = opt_.device == DeviceKind::Cuda ? make_device_walker(*backend_, *faces_)
+                                              : make_host_walker(*backend_, *faces_, opt_.threads);
+  return *walker_;
+}
+
+// Without culling, closest and any hit are the plain queries; culling walks.
+void Tracer::closest_hit(const Ray* rays, size_t n, Hit* hits, const HitFilter& f) {
+  if (!f.cull_back_faces) return closest_hit(rays, n, hits);
+  walker().closest({rays, n, true, false, nullptr}, hits, timing_);
+}
+void Tracer::any_hit(const Ray* rays, size_t n, uint8_t* occ, const HitFilter& f) {
+  if (!f.cull_back_faces) return any_hit(rays, n, occ);
+  walker().any({rays, n, true, false, nullptr}, occ, timing_);
+}
+void Tracer::count_hits(const Ray* rays, size_t n, uint32_t* counts, const HitFilter& f) {
+  walker().count({rays, n, f.cull_back_faces, false, nullptr}, counts, timing_);
+}
+void Tracer::list_hits(const Ray* rays, size_t n, uint32_t* splits, const std::function<ListedHit*(size_t)>& allocate,
+                       const HitFilter& f) {
+  walker().list({rays, n, f.cull_back_faces, false, nullptr}, splits, allocate, timing_);
+}
+void Tracer::closest_hit_device(const Ray* d_rays, size_t n, Hit* d_hits, const HitFilter& f, void* stream) {
+  if (!f.cull_back_faces) return closest_hit_device(d_rays, n, d_hits, stream);
+  walker().closest({d_rays, n, true, true, stream}, d_hits, timing_);
+}
+void Tracer::any_hit_device(const Ray* d_rays, size_t n, uint8_t* d_occ, const HitFilter& f, void* stream) {
+  if (!f.cull_back_faces) return any_hit_device(d_rays, n, d_occ, stream);
+  walker().any({d_rays, n, true, true, stream}, d_occ, timing_);
+}
+void Tracer::count_hits_device(const Ray* d_rays, size_t n, uint32_t* d_counts, const HitFilter& f, void* stream) {
+  walker().count({d_rays, n, f.cull_back_faces, true, stream}, d_counts, timing_);
+}
+void Tracer::list_hits_device(const Ray* d_rays, size_t n, uint32_t* d_splits,
+                              const std::function<ListedHit*(size_t)>& allocate, const HitFilter& f, void* stream) {
+  walker().list({d_rays, n, f.cull_back_faces, true, stream}, d_splits, allocate, timing_);
+}
+Vec3f Tracer::geometric_normal(uint32_t prim, Vec3f p) const { return cutrace::geometric_normal(faces_->view(), prim, p); }
 size_t Tracer::accel_bytes() const { return backend_->accel_bytes(); }
 const AccelBuildStats& Tracer::build_stats() const { return backend_->build_stats(); }
 KernelInfo Tracer::kernel_info(bool any_hit) const { return backend_->kernel_info(any_hit); }

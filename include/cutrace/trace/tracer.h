@@ -11,6 +11,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -98,7 +99,23 @@ struct KernelInfo {
   int max_warps_per_sm = 0;     ///< the SM's limit: occupancy = active / max
 };
 
+/// Per-call options of the multi-hit queries.
+struct HitFilter {
+  /// Leave out hits whose geometric normal points along the ray (accel/faces.h): a triangle seen
+  /// from behind (its vertices clockwise), a sphere hit from inside.
+  bool cull_back_faces = false;
+};
+
+/// One hit of list_hits: which ray, and the hit.
+struct ListedHit {
+  Hit hit;
+  uint32_t ray;
+};
+static_assert(sizeof(ListedHit) == 20, "ListedHit is the raw list record (docs/raw_rays.md)");
+
 class Backend;
+class Walker;
+struct FaceTable;
 
 class Tracer {
  public:
@@ -122,6 +139,33 @@ class Tracer {
   void any_hit_device(const Ray* d_rays, size_t n, uint8_t* d_occluded, void* stream = nullptr,
                       TraversalStats* d_stats = nullptr);
 
+  // ---- multi-hit queries: one closest-hit query per hit along each ray (src/trace/walk.h), the
+  // same code on both backends. Host arrays (`_device`: device arrays, CUDA only).
+
+  /// Nearest hit of each ray that the filter keeps.
+  void closest_hit(const Ray* rays, size_t n, Hit* hits, const HitFilter& filter);
+  /// 1 when a hit that the filter keeps lies within [tmin, tmax].
+  void any_hit(const Ray* rays, size_t n, uint8_t* occluded, const HitFilter& filter);
+  /// counts[i] = the hits of ray i within [tmin, tmax] that the filter keeps. Hits at the very same
+  /// t count once (a ray through the edge two triangles share crosses one surface).
+  void count_hits(const Ray* rays, size_t n, uint32_t* counts, const HitFilter& filter = {});
+  /// Every hit of every ray, in compressed rows: splits (n + 1 entries) is filled first, then
+  /// allocate(total) is called once for the array of the hits, which are written ray by ray, each
+  /// ray's in t order (ray i's are [splits[i], splits[i + 1])).
+  void list_hits(const Ray* rays, size_t n, uint32_t* splits, const std::function<ListedHit*(size_t)>& allocate,
+                 const HitFilter& filter = {});
+  void closest_hit_device(const Ray* d_rays, size_t n, Hit* d_hits, const HitFilter& filter, void* stream = nullptr);
+  void any_hit_device(const Ray* d_rays, size_t n, uint8_t* d_occluded, const HitFilter& filter, void* stream = nullptr);
+  void count_hits_device(const Ray* d_rays, size_t n, uint32_t* d_counts, const HitFilter& filter = {},
+                         void* stream = nullptr);
+  /// d_splits and the array allocate() returns are device memory.
+  void list_hits_device(const Ray* d_rays, size_t n, uint32_t* d_splits,
+                        const std::function<ListedHit*(size_t)>& allocate, const HitFilter& filter = {},
+                        void* stream = nullptr);
+
+  /// Unit geometric normal of primitive `prim` at surface point `p` (triangles: (v1 − v0) × (v2 − v0)).
+  Vec3f geometric_normal(uint32_t prim, Vec3f p) const;
+
   const TraceOptions& options() const { return opt_; }
   const TraceTiming& last_timing() const { return timing_; }
   /// Bytes of acceleration data on the backend's device (structure + primitive records).
@@ -135,6 +179,9 @@ class Tracer {
   TraceOptions opt_;
   TraceTiming timing_;
   std::unique_ptr<Backend> backend_;
+  std::unique_ptr<const FaceTable> faces_;  ///< normals and spheres in id order (culling)
+  std::unique_ptr<Walker> walker_;  ///< made on the first multi-hit query
+  Walker& walker();
 };
 
 }  // namespace cutrace

@@ -17,8 +17,26 @@ class CpuBackend final : public Backend {
  public:
   CpuBackend(BuiltAccel built, const TraceOptions& opt) : opt_(opt), built_(std::move(built)) {}
 
+  void closest_hit(const Ray* rays, size_t n, Hit* hits, TraversalStats* stats, TraceTiming& timing) override {
+    trace(false, rays, n, hits, nullptr, stats, timing);
+  }
+  void any_hit(const Ray* rays, size_t n, uint8_t* occ, TraversalStats* stats, TraceTiming& timing) override {
+    trace(true, rays, n, nullptr, occ, stats, timing);
+  }
+  void closest_hit_device(const Ray*, size_t, Hit*, TraversalStats*, void*, TraceTiming&) override { host_only(); }
+  void any_hit_device(const Ray*, size_t, uint8_t*, TraversalStats*, void*, TraceTiming&) override { host_only(); }
+  size_t accel_bytes() const override { return built_.blob.size_bytes() + built_.prims.size() * sizeof(PackedPrim); }
+  const AccelBuildStats& build_stats() const override { return built_.stats; }
+  KernelInfo kernel_info(bool) const override { return KernelInfo{}; }
+
+ private:
+  [[noreturn]] static void host_only() {
+    throw Error("the CPU backend takes host arrays; the *_device queries need the CUDA backend");
+  }
+
+  /// The query over all cores: closest hit into `hits`, or any hit into `occ`.
   void trace(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, TraversalStats* stats,
-             TraceTiming& timing) override {
+             TraceTiming& timing) {
     const auto t0 = std::chrono::steady_clock::now();
     const PackedPrim* prims = built_.prims.data();
     if (opt_.kernel == TraceKernel::Wavefront && !stats) {
@@ -51,14 +69,6 @@ class CpuBackend final : public Backend {
     });
     timing.trace_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   }
-  void trace_device(bool, const Ray*, size_t, Hit*, uint8_t*, TraversalStats*, void*, TraceTiming&) override {
-    throw Error("the CPU backend takes host arrays; the *_device queries need the CUDA backend");
-  }
-  size_t accel_bytes() const override { return built_.blob.size_bytes() + built_.prims.size() * sizeof(PackedPrim); }
-  const AccelBuildStats& build_stats() const override { return built_.stats; }
-  KernelInfo kernel_info(bool) const override { return KernelInfo{}; }
-
- private:
   /// The wavefront organisation on the host: the traversal stage over every active ray, then the
   /// intersection stage over the rays that reached a leaf, until no ray is active (bvh only).
   void trace_wavefront(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ) const {

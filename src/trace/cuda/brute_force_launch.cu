@@ -36,7 +36,7 @@ void launch_brute(BruteMapping mapping, TriangleAlgo algo, const LaunchArgs& a, 
           break;
       }
     };
-    if (a.occ) go(std::true_type{});
+    if (a.any_hit) go(std::true_type{});
     else go(std::false_type{});
     if (!info) check_launch("brute-force trace kernel");
   });

@@ -31,8 +31,37 @@ class CudaBackend final : public Backend {
     count_persistent_blocks();
   }
 
+  void closest_hit(const Ray* rays, size_t n, Hit* hits, TraversalStats* stats, TraceTiming& timing) override {
+    trace(false, rays, n, hits, nullptr, stats, timing);
+  }
+  void any_hit(const Ray* rays, size_t n, uint8_t* occ, TraversalStats* stats, TraceTiming& timing) override {
+    trace(true, rays, n, nullptr, occ, stats, timing);
+  }
+  void closest_hit_device(const Ray* d_rays, size_t n, Hit* d_hits, TraversalStats* d_stats, void* stream,
+                          TraceTiming& timing) override {
+    trace_device(false, d_rays, n, d_hits, nullptr, d_stats, stream, timing);
+  }
+  void any_hit_device(const Ray* d_rays, size_t n, uint8_t* d_occ, TraversalStats* d_stats, void* stream,
+                      TraceTiming& timing) override {
+    trace_device(true, d_rays, n, nullptr, d_occ, d_stats, stream, timing);
+  }
+
+  KernelInfo kernel_info(bool any_hit) const override {
+    KernelInfo info;
+    cuda::LaunchArgs args{prims_.get(), uint32_t(built_.prims.size()), nullptr, 0, nullptr, nullptr, nullptr, nullptr,
+                          opt_.kernel, nullptr, built_.rebase};
+    args.any_hit = any_hit;
+    launch(args, &info);
+    return info;
+  }
+
+  size_t accel_bytes() const override { return blob_.bytes() + prims_.bytes(); }
+  const AccelBuildStats& build_stats() const override { return built_.stats; }
+
+ private:
+  /// Host arrays, staged through the device buffers: closest hit into `hits`, or any hit into `occ`.
   void trace(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, TraversalStats* stats,
-             TraceTiming& timing) override {
+             TraceTiming& timing) {
     if (n == 0) return;
     if (n > 0xFFFFFFFFull) throw Error("at most 2^32-1 rays per call");
     d_rays_.reserve(n, "rays");
@@ -49,12 +78,13 @@ class CudaBackend final : public Backend {
   }
 
   void trace_device(bool any_hit, const Ray* d_rays, size_t n, Hit* d_hits, uint8_t* d_occ, TraversalStats* d_stats,
-                    void* stream, TraceTiming& timing) override {
+                    void* stream, TraceTiming& timing) {
     if (n == 0) return;
     if (n > 0xFFFFFFFFull) throw Error("at most 2^32-1 rays per call");
     const cudaStream_t s = static_cast<cudaStream_t>(stream);
-    const cuda::LaunchArgs args{prims_.get(), uint32_t(built_.prims.size()), d_rays, uint32_t(n),
-                                any_hit ? nullptr : d_hits, any_hit ? d_occ : nullptr, d_stats, s, opt_.kernel, counter_.get(), built_.rebase};
+    cuda::LaunchArgs args{prims_.get(), uint32_t(built_.prims.size()), d_rays, uint32_t(n),
+                          any_hit ? nullptr : d_hits, any_hit ? d_occ : nullptr, d_stats, s, opt_.kernel, counter_.get(), built_.rebase};
+    args.any_hit = any_hit;
     cuda::EventTimer timer;
     timer.start(s);
     launch(args, nullptr);
@@ -62,19 +92,6 @@ class CudaBackend final : public Backend {
     cuda::check(cudaGetLastError(), "trace kernel");
   }
 
-  KernelInfo kernel_info(bool any_hit) const override {
-    KernelInfo info;
-    const cuda::LaunchArgs args{prims_.get(), uint32_t(built_.prims.size()), nullptr, 0, nullptr,
-                                any_hit ? reinterpret_cast<uint8_t*>(1) : nullptr, nullptr, nullptr,  // occ set: any-hit
-                                opt_.kernel, nullptr, built_.rebase};
-    launch(args, &info);
-    return info;
-  }
-
-  size_t accel_bytes() const override { return blob_.bytes() + prims_.bytes(); }
-  const AccelBuildStats& build_stats() const override { return built_.stats; }
-
- private:
   void count_persistent_blocks() {
     int sms = 0;
     cuda::check(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, 0), "cudaDeviceGetAttribute");

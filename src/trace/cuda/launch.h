@@ -7,7 +7,8 @@
 
 namespace cutrace::cuda {
 
-/// Arguments every trace launch takes. Exactly one of hits/occ is set (closest hit / any hit).
+/// Arguments every trace launch takes: any_hit says which query, and hits (closest hit) or occ
+/// (any hit) is its output.
 struct LaunchArgs {
   const PackedPrim* prims;
   uint32_t num_prims;
@@ -20,6 +21,7 @@ struct LaunchArgs {
   TraceKernel kernel = TraceKernel::Megakernel;  ///< kernel organisation (statistics: always megakernel)
   uint32_t* counter = nullptr;                   ///< persistent kernels: one device word (the ray fetch counter)
   RebaseFrame rebase;                            ///< far origins are re-based against this box (accel/rebase.h)
+  bool any_hit = false;                          ///< any-hit query (occ) rather than closest hit (hits)
 };
 
 /// Blocks of `block` threads that fill the GPU once with `kernel` (SMs × resident blocks per SM).

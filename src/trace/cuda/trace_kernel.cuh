@@ -46,7 +46,7 @@ __global__ void __launch_bounds__(kTraceBlock) trace_persistent_kernel(typename 
 template <class Accel, TriangleAlgo A>
 void launch_trace_kernel(const typename Accel::View& view, const LaunchArgs& a, KernelInfo* info = nullptr) {
   const uint32_t blocks = (a.n + kTraceBlock - 1) / kTraceBlock;
-  const bool any = a.occ != nullptr;
+  const bool any = a.any_hit;
   const bool persistent = a.kernel == TraceKernel::Persistent && !a.stats;
   if (persistent) {
     const void* k = any ? reinterpret_cast<const void*>(trace_persistent_kernel<Accel, A, true>)

@@ -172,7 +172,7 @@ void WavefrontBuffers::reserve(size_t n, uint32_t stack_entries) {
 
 void launch_bvh_wavefront(const BvhView& view, const LaunchArgs& a, WavefrontBuffers& buf, uint32_t stack_entries,
                           KernelInfo* info) {
-  const bool any = a.occ != nullptr;
+  const bool any = a.any_hit;
   if (info) {
     const void* k = any ? reinterpret_cast<const void*>(wf_traverse<true>) : reinterpret_cast<const void*>(wf_traverse<false>);
     return describe_kernel(k, kWfBlock, any ? "wavefront traversal stage, any hit (+ intersection stage)"
