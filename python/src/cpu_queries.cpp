@@ -1,7 +1,6 @@
 // The CPU query backend: query_pipeline.h over all cores, the Tracer's host API underneath.
 #include <unistd.h>
 
-#include <atomic>
 #include <new>
 
 #include "cutrace/core/error.h"
@@ -21,12 +20,11 @@ class CpuExec {
 
   Ray* rays(size_t n) { return grow(rays_, n, "rays"); }
   Hit* hits(size_t n) { return grow(hits_, n, "hits"); }
-  Hit* best(size_t n) { return grow(best_, n, "hits"); }
-  uint32_t* counts(size_t n) { return grow(counts_, n, "hit counts"); }
+  ListedHit* listed(size_t n) { return grow(listed_, n, "listed hits"); }
   const PrimTables& tables() const { return tables_; }
-
-  void closest(const Ray* rays, size_t n, Hit* hits) { tracer_.closest_hit(rays, n, hits); }
-  void any(const Ray* rays, size_t n, uint8_t* occluded) { tracer_.any_hit(rays, n, occluded); }
+  Tracer& tracer() { return tracer_; }
+  static bool on_device() { return false; }
+  static void* stream() { return nullptr; }
 
   template <class F>
   void for_each(size_t n, F f) {
@@ -34,25 +32,6 @@ class CpuExec {
       for (size_t i = b; i < e; ++i) f(i);
     });
   }
-  template <class F>
-  bool any_of(size_t n, F f) {
-    std::atomic<bool> any{false};
-    parallel_for(n, kGrain, threads_, [&](size_t b, size_t e) {
-      bool a = false;
-      for (size_t i = b; i < e; ++i) a |= f(i);
-      if (a) any.store(true, std::memory_order_relaxed);
-    });
-    return any.load();
-  }
-  uint64_t exclusive_scan(const uint32_t* in, size_t m, uint32_t* out) {
-    uint64_t sum = 0;
-    for (size_t j = 0; j < m; ++j) {
-      out[j] = uint32_t(sum);
-      sum += in[j];
-    }
-    return sum;
-  }
-
  private:
   template <class T>
   static T* grow(std::vector<T>& v, size_t n, const char* what) {
@@ -71,8 +50,8 @@ class CpuExec {
   PrimTables tables_;
   unsigned threads_;
   std::vector<Ray> rays_;
-  std::vector<Hit> hits_, best_;
-  std::vector<uint32_t> counts_;
+  std::vector<Hit> hits_;
+  std::vector<ListedHit> listed_;
 };
 
 class CpuQueries final : public QueryBackend {

@@ -5,23 +5,10 @@
 #include <stdexcept>
 #include <string>
 
+#include "cutrace/accel/faces.h"
 #include "cutrace/scene/scene.h"
 
 namespace cutrace::py {
-namespace {
-
-/// Unit (v1 - v0) × (v2 - v0), computed in double; zero for a degenerate triangle.
-Vec3f unit_normal(Vec3f v0, Vec3f v1, Vec3f v2) {
-  const double e1[3] = {double(v1.x) - v0.x, double(v1.y) - v0.y, double(v1.z) - v0.z};
-  const double e2[3] = {double(v2.x) - v0.x, double(v2.y) - v0.y, double(v2.z) - v0.z};
-  const double n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
-  const double len = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-  if (!(len > 0.0)) return Vec3f();
-  return Vec3f(float(n[0] / len), float(n[1] / len), float(n[2] / len));
-}
-
-}  // namespace
-
 uint32_t GeometryScene::next_geometry_id(size_t prims) const {
   const uint64_t total = uint64_t(num_triangles()) + num_spheres() + prims;
   if (total >= kInvalidId) throw std::invalid_argument("a scene holds at most 2^32 - 2 primitives");
@@ -78,7 +65,7 @@ void GeometryScene::commit() {
   }
   t.tri_normal.resize(nt);
   for (uint32_t i = 0; i < nt; ++i)
-    t.tri_normal[i] = unit_normal(positions_[indices_[3 * i]], positions_[indices_[3 * i + 1]], positions_[indices_[3 * i + 2]]);
+    t.tri_normal[i] = unit_triangle_normal(positions_[indices_[3 * i]], positions_[indices_[3 * i + 1]], positions_[indices_[3 * i + 2]]);
   t.spheres = spheres_;
   tables_ = std::move(t);
 

@@ -1,11 +1,8 @@
 // The CUDA query backend: query_pipeline.h with each per-ray step a kernel on the caller's
-// stream and the Tracer's device API underneath. Device rays are read in place (the step that
+// stream and the Tracer's device API underneath (its multi-hit walks are the engine's kernels). Device rays are read in place (the step that
 // loads them writes cutrace's 8-float rays into a scratch buffer, as the traversal reads them);
 // host rays and results are staged through device buffers. Scratch buffers are kept by the scene
 // between queries (they only grow) and freed with it.
-#include <cub/device/device_scan.cuh>
-#include <cuda/std/functional>
-
 #include "query_pipeline.h"
 #include "core/cuda/cuda_util.h"
 
@@ -23,17 +20,6 @@ __global__ void for_each_kernel(size_t n, F f) {
   if (i < n) f(i);
 }
 
-template <class F>
-__global__ void any_of_kernel(size_t n, F f, uint32_t* flag) {
-  const size_t i = size_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (i < n && f(i)) *flag = 1;  // every writer stores the same value
-}
-
-__global__ void narrow_kernel(const uint64_t* wide, size_t m, uint32_t* out) {
-  const size_t i = size_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (i < m) out[i] = uint32_t(wide[i]);
-}
-
 /// Device copies of the primitive tables and the scratch of the queries.
 struct Workspace {
   DeviceBuffer<uint32_t> geometry_id, local_id;
@@ -42,17 +28,15 @@ struct Workspace {
   PrimTables tables{};
 
   DeviceBuffer<Ray> rays;
-  DeviceBuffer<Hit> hits, best;
-  DeviceBuffer<uint32_t> counts, flag;
-  DeviceBuffer<uint64_t> wide;
-  DeviceBuffer<uint8_t> scan_temp;
+  DeviceBuffer<Hit> hits;
+  DeviceBuffer<ListedHit> listed;
   DeviceBuffer<float> staged_rays;                 // host rays, uploaded
   DeviceBuffer<uint8_t> staged_out, staged_hits;   // results for the host, before the download
 };
 
 template <class T>
 T* reserved(DeviceBuffer<T>& b, size_t n, const char* what) {
-  b.reserve(n, what);
+  b.reserve(std::max<size_t>(n, 1), what);
   return b.get();
 }
 
@@ -62,48 +46,17 @@ class GpuExec {
 
   Ray* rays(size_t n) { return reserved(ws_.rays, n, "rays"); }
   Hit* hits(size_t n) { return reserved(ws_.hits, n, "hits"); }
-  Hit* best(size_t n) { return reserved(ws_.best, n, "hits"); }
-  uint32_t* counts(size_t n) { return reserved(ws_.counts, n, "hit counts"); }
+  ListedHit* listed(size_t n) { return reserved(ws_.listed, n, "listed hits"); }
   const PrimTables& tables() const { return ws_.tables; }
-
-  void closest(const Ray* rays, size_t n, Hit* hits) { tracer_.closest_hit_device(rays, n, hits, s_); }
-  void any(const Ray* rays, size_t n, uint8_t* occluded) { tracer_.any_hit_device(rays, n, occluded, s_); }
+  Tracer& tracer() { return tracer_; }
+  static bool on_device() { return true; }
+  void* stream() const { return s_; }
 
   template <class F>
   void for_each(size_t n, F f) {
     if (n == 0) return;
     for_each_kernel<<<blocks_for(n), kBlock, 0, s_>>>(n, f);
     cuda::check_launch("query step");
-  }
-  template <class F>
-  bool any_of(size_t n, F f) {
-    if (n == 0) return false;
-    uint32_t* flag = reserved(ws_.flag, 1, "flag");
-    cuda::check(cudaMemsetAsync(flag, 0, sizeof(uint32_t), s_), "cudaMemsetAsync");
-    any_of_kernel<<<blocks_for(n), kBlock, 0, s_>>>(n, f, flag);
-    cuda::check_launch("query step");
-    uint32_t any = 0;
-    cuda::check(cudaMemcpyAsync(&any, flag, sizeof(any), cudaMemcpyDeviceToHost, s_), "cudaMemcpyAsync");
-    cuda::check(cudaStreamSynchronize(s_), "query step");
-    return any != 0;
-  }
-  /// In 64 bits, so that a sum past 2^32 is seen (and refused by the caller).
-  uint64_t exclusive_scan(const uint32_t* in, size_t m, uint32_t* out) {
-    uint64_t* wide = reserved(ws_.wide, m, "offsets");
-    size_t temp = 0;
-    cuda::check(cub::DeviceScan::ExclusiveScan(nullptr, temp, in, wide, ::cuda::std::plus<>{}, uint64_t(0), m, s_),
-                "cub::DeviceScan");
-    uint8_t* t = reserved(ws_.scan_temp, std::max<size_t>(temp, 1), "scan scratch");
-    cuda::check(cub::DeviceScan::ExclusiveScan(t, temp, in, wide, ::cuda::std::plus<>{}, uint64_t(0), m, s_),
-                "cub::DeviceScan");
-    narrow_kernel<<<blocks_for(m), kBlock, 0, s_>>>(wide, m, out);
-    cuda::check_launch("offsets");
-    uint64_t last = 0;
-    uint32_t last_in = 0;
-    cuda::check(cudaMemcpyAsync(&last, wide + m - 1, sizeof(last), cudaMemcpyDeviceToHost, s_), "cudaMemcpyAsync");
-    cuda::check(cudaMemcpyAsync(&last_in, in + m - 1, sizeof(last_in), cudaMemcpyDeviceToHost, s_), "cudaMemcpyAsync");
-    cuda::check(cudaStreamSynchronize(s_), "offsets");
-    return last + last_in;
   }
 
  private:
@@ -120,8 +73,8 @@ class GpuQueries final : public QueryBackend {
     ws_.tri_normal = cuda::to_device(t.tri_normal, "primitive tables");
     ws_.spheres = cuda::to_device(t.spheres, "primitive tables");
     cuda::check(cudaDeviceSynchronize(), "uploading the primitive tables");
-    ws_.tables = {ws_.geometry_id.get(), ws_.local_id.get(), ws_.tri_normal.get(), ws_.spheres.get(),
-                  t.num_triangles, uint32_t(t.geometry_id.size())};
+    ws_.tables = {ws_.geometry_id.get(), ws_.local_id.get(),
+                  FaceView{ws_.tri_normal.get(), ws_.spheres.get(), t.num_triangles, uint32_t(t.geometry_id.size())}};
   }
 
   void cast_rays(const RaysView& r, const QueryOptions& o, uint8_t* out) override {
@@ -147,7 +100,7 @@ class GpuQueries final : public QueryBackend {
         if (r.on_device) return block;
         host_hits = block;
         hits_bytes = BlockLayout(kListFields, total).bytes;
-        return reserved(ws_.staged_hits, std::max<size_t>(hits_bytes, 1), "results");
+        return reserved(ws_.staged_hits, hits_bytes, "results");
       };
       py::list_intersections(ex, dr, o, reinterpret_cast<uint32_t*>(d_splits), staged_allocate);
     });
@@ -168,14 +121,14 @@ class GpuQueries final : public QueryBackend {
       body(ex, r, out);
       return;
     }
-    body(ex, upload(r, s), reserved(ws_.staged_out, std::max<size_t>(out_bytes, 1), "results"));
+    body(ex, upload(r, s), reserved(ws_.staged_out, out_bytes, "results"));
     copy_device_to_host(out, ws_.staged_out.get(), out_bytes, o.stream);
   }
   RaysView upload(const RaysView& r, cudaStream_t s) {
     std::vector<float> packed(r.n * 6);
     for (size_t i = 0; i < r.n; ++i)
       for (int c = 0; c < 6; ++c) packed[i * 6 + c] = r.data[int64_t(i) * r.ray_stride + c * r.comp_stride];
-    float* d = reserved(ws_.staged_rays, std::max<size_t>(packed.size(), 1), "rays");
+    float* d = reserved(ws_.staged_rays, packed.size(), "rays");
     cuda::check(cudaMemcpyAsync(d, packed.data(), packed.size() * sizeof(float), cudaMemcpyHostToDevice, s),
                 "cudaMemcpy to device");
     cuda::check(cudaStreamSynchronize(s), "uploading rays");

@@ -4,9 +4,8 @@
 // the layouts of the output blocks, and the two query backends (CPU: cpu_queries.cpp; CUDA:
 // gpu_queries.cu, or gpu_queries_stub.cpp in a build without CUDA).
 //
-// Every query is closest-hit (or any-hit) queries of the one Tracer: count, list and back-face
-// culling walk along each ray with tmin moved just past the previous hit (query_pipeline.h), so
-// they are right for every structure and device, at the cost of one query per hit.
+// Every query is a query of the one Tracer (its multi-hit queries — count, list, back-face
+// culling — included); this layer only reads the caller's rays and writes Open3D's layout.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -14,6 +13,7 @@
 #include <memory>
 #include <vector>
 
+#include "cutrace/accel/faces.h"
 #include "cutrace/core/error.h"
 #include "cutrace/core/ray.h"
 #include "cutrace/geometry/sphere.h"
@@ -42,10 +42,7 @@ struct QueryOptions {
 struct PrimTables {
   const uint32_t* geometry_id;  ///< which add_* call added the primitive
   const uint32_t* local_id;     ///< the primitive's index within its geometry
-  const Vec3f* tri_normal;      ///< unit geometric normal of each triangle, (v1-v0)×(v2-v0); 0 if degenerate
-  const Sphere* spheres;        ///< sphere k has primitive id num_triangles + k
-  uint32_t num_triangles;
-  uint32_t num_prims;
+  FaceView faces;               ///< triangle normals and spheres (the hits' normals)
 };
 
 /// The host copy of the tables (GeometryScene fills it on commit).
@@ -56,8 +53,8 @@ struct HostTables {
   uint32_t num_triangles = 0;
 
   PrimTables view() const {
-    return {geometry_id.data(), local_id.data(), tri_normal.data(), spheres.data(), num_triangles,
-            uint32_t(geometry_id.size())};
+    return {geometry_id.data(), local_id.data(),
+            FaceView{tri_normal.data(), spheres.data(), num_triangles, uint32_t(geometry_id.size())}};
   }
 };
 
