@@ -2,6 +2,7 @@
 #include "cutrace/core/error.h"
 #include "render/render_setup.h"
 #include "trace/backend.h"
+#include "trace/point_engine.h"
 
 #if !CUTRACE_HAS_CUDA
 namespace cutrace {
@@ -20,6 +21,9 @@ std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPri
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
 std::unique_ptr<Walker> make_device_walker(Backend&, const FaceTable&) {
+  throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
+}
+std::unique_ptr<PointEngine> make_cuda_point_engine(PointData) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
 Image render_cuda(const ShadingData&, const CameraFrame&, const RenderOptions&, RenderStats&) {
