@@ -13,7 +13,8 @@ BUILD_DIR=${CUTRACE_BUILD_DIR:-build}
 
 PACKAGES=(cmake ninja-build g++ pkg-config zlib1g-dev nlohmann-json3-dev libcli11-dev libtinygltf-dev
           libstb-dev libtinyexr-dev libgtest-dev python3 python3-dev python3-pip
-          clang libclang-rt-14-dev)  # clang + its fuzzer/sanitizer runtime: the loader fuzzers (tests/fuzz)
+          clang libclang-rt-14-dev  # clang + its fuzzer/sanitizer runtime: the loader fuzzers (tests/fuzz)
+          libusb-1.0-0)  # loaded by Open3D's module (open3d-cpu below)
 PEER_ARGS=""
 if [ "${CUTRACE_PEERS:-0}" = 1 ]; then  # optional peer dependency
   PACKAGES+=(libembree-dev)
@@ -30,9 +31,10 @@ if [ "${CUTRACE_SKIP_APT:-0}" != 1 ]; then
 fi
 
 # Python build and test dependencies, from PyPI: the package `cutrace` (python/) is built by the
-# same CMake build (scripts/test.sh) or by `pip install .`; matplotlib draws bench/report.py's plots
-if ! python3 -c "import nanobind, scikit_build_core, numpy, pytest, matplotlib" >/dev/null 2>&1; then
-  PIP_BREAK_SYSTEM_PACKAGES=1 PIP_ROOT_USER_ACTION=ignore python3 -m pip install --quiet nanobind scikit-build-core numpy pytest matplotlib
+# same CMake build (scripts/test.sh) or by `pip install .`; matplotlib draws bench/report.py's plots;
+# open3d-cpu is what tests/python/test_open3d_parity.py compares the queries with
+if ! python3 -c "import nanobind, scikit_build_core, numpy, pytest, matplotlib, open3d" >/dev/null 2>&1; then
+  PIP_BREAK_SYSTEM_PACKAGES=1 PIP_ROOT_USER_ACTION=ignore python3 -m pip install --quiet nanobind scikit-build-core numpy pytest matplotlib open3d-cpu
 fi
 
 # nvcc is used when present (a CUDA toolkit on PATH or in /usr/local/cuda)

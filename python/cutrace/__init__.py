@@ -29,6 +29,10 @@ from ._cutrace import (
     write_image,
 )
 
+from ._pinhole import create_rays_pinhole as _create_rays_pinhole
+
+RaycastingScene.create_rays_pinhole = staticmethod(_create_rays_pinhole)
+
 __all__ = [
     "OutOfMemoryError",
     "RaycastingScene",

@@ -7,7 +7,7 @@ input's library on the GPU (PyTorch tensors, CuPy arrays, else DLPack objects).
 
 import os
 from collections.abc import Sequence
-from typing import Any, Final, Literal, TypedDict, Union
+from typing import Any, Final, Literal, TypedDict, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -30,6 +30,13 @@ class OutOfMemoryError(MemoryError):
 
 class CastRaysResult(TypedDict):
     t_hit: Result
+    geometry_ids: Result
+    primitive_ids: Result
+    primitive_uvs: Result
+    primitive_normals: Result
+
+class ClosestPointsResult(TypedDict):
+    points: Result
     geometry_ids: Result
     primitive_ids: Result
     primitive_uvs: Result
@@ -91,8 +98,9 @@ class RaycastingScene:
         builder: Literal["sah", "lbvh", "ploc"] = "sah",
         kernel: Literal["megakernel", "persistent", "wavefront"] = "megakernel",
     ) -> None: ...
-    def add_triangles(self, vertex_positions: ArrayLike | Scene, triangle_indices: ArrayLike | None = None) -> int:
-        """Adds a triangle mesh (float32 (N, 3) vertices, integer (M, 3) indices, or a Scene); returns its geometry id."""
+    def add_triangles(self, vertex_positions: ArrayLike | Scene | Any, triangle_indices: ArrayLike | None = None) -> int:
+        """Adds a triangle mesh (float32 (N, 3) vertices, integer (M, 3) indices; or a Scene, an
+        open3d.t.geometry.TriangleMesh, open3d.geometry.TriangleMesh or trimesh.Trimesh); returns its geometry id."""
     def add_spheres(self, centers: ArrayLike, radii: ArrayLike | float) -> int:
         """Adds spheres (float32 (N, 3) centres, float32 (N,) radii or one number); returns their geometry id."""
     def cast_rays(
@@ -141,6 +149,31 @@ class RaycastingScene:
         """Every hit along each ray, in t order, in CSR layout."""
     def _closest_hit_raw(self, rays: ArrayLike, stream: StreamLike = None) -> Result:
         """The engine's closest-hit query on float32 (..., 8) rays: float32 (..., 4) records t, id bits, u, v."""
+    def compute_closest_points(self, query_points: ArrayLike, nthreads: int = 0) -> ClosestPointsResult:
+        """Closest surface point of each float32 (..., 3) point: points, geometry_ids, primitive_ids, primitive_uvs, primitive_normals."""
+    def compute_distance(self, query_points: ArrayLike, nthreads: int = 0) -> Result:
+        """Distance to the nearest surface: float32 (...)."""
+    def compute_signed_distance(
+        self, query_points: ArrayLike, nthreads: int = 0, nsamples: int = 1, *, method: Literal["parity", "winding"] = "parity"
+    ) -> Result:
+        """Distance to the nearest surface, negative inside (ray parity with nsamples votes, or winding number)."""
+    def compute_occupancy(
+        self, query_points: ArrayLike, nthreads: int = 0, nsamples: int = 1, *, method: Literal["parity", "winding"] = "parity"
+    ) -> Result:
+        """1.0 inside, 0.0 outside: float32 (...)."""
+    def compute_winding_number(self, query_points: ArrayLike, *, beta: float = 2.0) -> Result:
+        """Generalized winding number: float32 (...); beta >= 1 the far-field accuracy (inf: exact)."""
+    @overload
+    @staticmethod
+    def create_rays_pinhole(
+        intrinsic_matrix: ArrayLike, extrinsic_matrix: ArrayLike, width_px: int, height_px: int
+    ) -> npt.NDArray[np.float32]: ...
+    @overload
+    @staticmethod
+    def create_rays_pinhole(
+        fov_deg: float, center: ArrayLike, eye: ArrayLike, up: ArrayLike, width_px: int, height_px: int
+    ) -> npt.NDArray[np.float32]:
+        """Rays of a pinhole camera, float32 (height_px, width_px, 6), as Open3D's."""
     def commit(self) -> None:
         """Builds the acceleration structure now (queries do it when needed)."""
     @property

@@ -32,6 +32,7 @@ uint32_t GeometryScene::add_triangles(const std::vector<Vec3f>& vertices, const 
   for (int64_t i : indices) indices_.push_back(base + uint32_t(i));
   queries_.reset();
   tracer_.reset();
+  points_.reset();
   return id;
 }
 
@@ -44,12 +45,14 @@ uint32_t GeometryScene::add_spheres(const std::vector<Sphere>& spheres) {
   spheres_.insert(spheres_.end(), spheres.begin(), spheres.end());
   queries_.reset();
   tracer_.reset();
+  points_.reset();
   return id;
 }
 
 void GeometryScene::commit() {
   queries_.reset();
   tracer_.reset();
+  points_.reset();
   const uint32_t nt = num_triangles(), np = nt + num_spheres();
   HostTables t;
   t.num_triangles = nt;
@@ -69,10 +72,7 @@ void GeometryScene::commit() {
   t.spheres = spheres_;
   tables_ = std::move(t);
 
-  Scene scene;
-  scene.positions = positions_;
-  scene.indices = indices_;
-  scene.spheres = spheres_;
+  const Scene scene = as_scene();
   TraceOptions opt = opt_;
   if (np == 0) opt.accel = AccelKind::Brute;  // nothing to build: every ray misses
   tracer_ = std::make_unique<Tracer>(scene, opt);
@@ -83,6 +83,25 @@ void GeometryScene::commit() {
 QueryBackend& GeometryScene::queries() {
   if (!queries_) commit();
   return *queries_;
+}
+
+Scene GeometryScene::as_scene() const {
+  Scene scene;
+  scene.positions = positions_;
+  scene.indices = indices_;
+  scene.spheres = spheres_;
+  return scene;
+}
+
+PointQueries& GeometryScene::points() {
+  if (!queries_) commit();
+  if (!points_) points_ = std::make_unique<PointQueries>(as_scene(), opt_);
+  return *points_;
+}
+
+const HostTables& GeometryScene::tables() {
+  if (!queries_) commit();
+  return tables_;
 }
 
 Tracer& GeometryScene::tracer() {

@@ -5,6 +5,7 @@
 #include <memory>
 #include <vector>
 
+#include "cutrace/trace/point_queries.h"
 #include "cutrace/trace/tracer.h"
 #include "queries.h"
 
@@ -24,6 +25,10 @@ class GeometryScene {
   QueryBackend& queries();
   /// The engine's tracer of the committed scene.
   Tracer& tracer();
+  /// The point queries of the committed scene (their BVH is built on the first call).
+  PointQueries& points();
+  /// The primitive tables of the committed scene (geometry / local ids, normals).
+  const HostTables& tables();
 
   const TraceOptions& options() const { return opt_; }
   uint32_t num_geometries() const { return uint32_t(geometries_.size()); }
@@ -38,6 +43,7 @@ class GeometryScene {
     uint32_t count;
   };
   void commit();
+  Scene as_scene() const;
   uint32_t next_geometry_id(size_t prims) const;
 
   TraceOptions opt_;
@@ -48,6 +54,7 @@ class GeometryScene {
   HostTables tables_;
   std::unique_ptr<Tracer> tracer_;
   std::unique_ptr<QueryBackend> queries_;
+  std::unique_ptr<PointQueries> points_;
 };
 
 }  // namespace cutrace::py

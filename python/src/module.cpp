@@ -137,6 +137,59 @@ struct Query {
 
 constexpr Field kHitFields[] = {{"hits", DType::Float32, 4}};
 
+// ---- point queries: Open3D's result keys and dtypes
+constexpr Field kClosestPointFields[] = {{"points", DType::Float32, 3},
+                                         {"geometry_ids", DType::UInt32, 1},
+                                         {"primitive_ids", DType::UInt32, 1},
+                                         {"primitive_uvs", DType::Float32, 2},
+                                         {"primitive_normals", DType::Float32, 3}};
+
+/// One point query's input: the points (a host copy, in C order) and where the results go.
+struct PointsQuery {
+  std::vector<Vec3f> points;
+  std::vector<size_t> lead;
+  Framework fw;
+  bool on_device;
+};
+
+PointsQuery read_points(nb::handle obj, DeviceKind device) {
+  const ArrayRef a = borrow_array(obj, "query_points");
+  if (!a.is_float32())
+    throw nb::type_error(("query_points must be float32, got " + a.dtype_str() +
+                          " (cutrace does not convert silently; e.g. points.astype(numpy.float32))").c_str());
+  if (a.shape.empty() || a.shape.back() != 3)
+    throw nb::value_error(("query_points must have shape (..., 3) [x, y, z], got shape " + a.shape_str()).c_str());
+  if (a.on_device && device == DeviceKind::Cpu)
+    throw nb::value_error(("query_points are on " + a.device_str() +
+                           " but the scene is on the CPU: create it with RaycastingScene(device='cuda'), or pass host arrays").c_str());
+  if (a.on_device && a.device_id != 0)
+    throw nb::value_error(("query_points are on " + a.device_str() + "; cutrace runs on cuda:0").c_str());
+  const std::vector<float> f = float32_elements(a, "query_points");
+  PointsQuery q{std::vector<Vec3f>(f.size() / 3), lead_shape(a), framework_of(obj), a.on_device};
+  for (size_t i = 0; i < q.points.size(); ++i) q.points[i] = Vec3f(f[3 * i], f[3 * i + 1], f[3 * i + 2]);
+  return q;
+}
+
+/// The arrays of a host result block, moved to the device when the points came from there.
+template <size_t K>
+std::vector<nb::object> deliver(ResultBlock& host, const Field (&fields)[K], const PointsQuery& q) {
+  const size_t n = q.points.size();
+  if (!q.on_device) return result_arrays(host, fields, q.lead, n, q.fw);
+  const size_t bytes = BlockLayout(fields, n).bytes;
+  ResultBlock dev(bytes, true);
+  copy_host_to_device(dev.data(), host.data(), bytes);
+  return result_arrays(dev, fields, q.lead, n, q.fw);
+}
+
+/// "parity" (Open3D's ray counting, nsamples odd) or "winding" (generalized winding number > 1/2).
+bool use_winding(const std::string& method, uint32_t nsamples) {
+  if (nsamples == 0 || nsamples % 2 == 0)
+    throw nb::value_error(("nsamples must be an odd number >= 1, got " + std::to_string(nsamples)).c_str());
+  if (method == "parity") return false;
+  if (method == "winding") return true;
+  throw nb::value_error(("method must be 'parity' or 'winding', got '" + method + "'").c_str());
+}
+
 class RaycastingScene {
  public:
   RaycastingScene(unsigned nthreads, nb::handle device, const std::string& accel, const std::string& triangle,
@@ -145,11 +198,12 @@ class RaycastingScene {
 
   uint32_t add_triangles(nb::handle vertices, nb::handle triangles) {
     if (triangles.is_none()) {
-      if (!nb::isinstance<Scene>(vertices))
-        throw nb::type_error("add_triangles(vertex_positions, triangle_indices), or add_triangles(mesh) with a cutrace.Scene");
-      const Scene& s = nb::cast<const Scene&>(vertices);
-      std::vector<int64_t> idx(s.indices.begin(), s.indices.end());
-      return locked([&] { return scene_.add_triangles(s.positions, idx); });
+      if (nb::isinstance<Scene>(vertices)) {
+        const Scene& s = nb::cast<const Scene&>(vertices);
+        std::vector<int64_t> idx(s.indices.begin(), s.indices.end());
+        return locked([&] { return scene_.add_triangles(s.positions, idx); });
+      }
+      return add_mesh_object(vertices);
     }
     const ArrayRef v = borrow_array(vertices, "vertex_positions");
     const ArrayRef t = borrow_array(triangles, "triangle_indices");
@@ -160,6 +214,30 @@ class RaycastingScene {
     std::vector<Vec3f> pos(vf.size() / 3);
     for (size_t i = 0; i < pos.size(); ++i) pos[i] = Vec3f(vf[3 * i], vf[3 * i + 1], vf[3 * i + 2]);
     return locked([&] { return scene_.add_triangles(pos, idx); });
+  }
+
+  /// A mesh object: Open3D's t.geometry.TriangleMesh (vertex.positions, triangle.indices),
+  /// legacy geometry.TriangleMesh (vertices, triangles) or a trimesh.Trimesh (vertices, faces).
+  /// Its vertices are converted to float32 (Open3D's and trimesh's meshes may hold float64).
+  uint32_t add_mesh_object(nb::handle mesh) {
+    const nb::module_ np = nb::module_::import_("numpy");
+    auto as_numpy = [&](nb::handle t) { return nb::hasattr(t, "numpy") ? t.attr("numpy")() : np.attr("asarray")(t); };
+    nb::object v, t;
+    if (nb::hasattr(mesh, "vertex") && nb::hasattr(mesh, "triangle")) {
+      v = as_numpy(mesh.attr("vertex").attr("positions"));
+      t = as_numpy(mesh.attr("triangle").attr("indices"));
+    } else if (nb::hasattr(mesh, "vertices") && nb::hasattr(mesh, "faces")) {
+      v = as_numpy(mesh.attr("vertices"));
+      t = as_numpy(mesh.attr("faces"));
+    } else if (nb::hasattr(mesh, "vertices") && nb::hasattr(mesh, "triangles")) {
+      v = as_numpy(mesh.attr("vertices"));
+      t = as_numpy(mesh.attr("triangles"));
+    } else {
+      throw nb::type_error(
+          "add_triangles(vertex_positions, triangle_indices), or add_triangles(mesh) with a cutrace.Scene, an "
+          "open3d.t.geometry.TriangleMesh, an open3d.geometry.TriangleMesh or a trimesh.Trimesh");
+    }
+    return add_triangles(np.attr("ascontiguousarray")(v, "dtype"_a = np.attr("float32")), t);
   }
 
   uint32_t add_spheres(nb::handle centers, nb::handle radii) {
@@ -234,6 +312,63 @@ class RaycastingScene {
     return result_arrays(block, kHitFields, q.lead, q.rays.n, q.fw)[0];
   }
 
+  nb::dict compute_closest_points(nb::handle points, unsigned) {
+    const PointsQuery q = read_points(points, scene_.options().device);
+    const size_t n = q.points.size();
+    ResultBlock block(BlockLayout(kClosestPointFields, n).bytes, false);
+    locked([&] {
+      std::vector<PointHit> hits(n);
+      scene_.points().closest_points(q.points.data(), n, hits.data());
+      const PrimTables tb = scene_.tables().view();
+      const BlockLayout l(kClosestPointFields, n);
+      auto* pt = reinterpret_cast<float*>(block.data() + l.offset[0]);
+      auto* geo = reinterpret_cast<uint32_t*>(block.data() + l.offset[1]);
+      auto* prim = reinterpret_cast<uint32_t*>(block.data() + l.offset[2]);
+      auto* uv = reinterpret_cast<float*>(block.data() + l.offset[3]);
+      auto* nrm = reinterpret_cast<float*>(block.data() + l.offset[4]);
+      for (size_t i = 0; i < n; ++i) {
+        const PointHit& h = hits[i];
+        const bool found = h.prim != kInvalidId;
+        const Vec3f p = found ? h.point : Vec3f(INFINITY), nv = found ? geometric_normal(tb.faces, h.prim, h.point) : Vec3f();
+        for (int c = 0; c < 3; ++c) pt[3 * i + c] = p[c], nrm[3 * i + c] = nv[c];
+        geo[i] = found ? tb.geometry_id[h.prim] : kInvalidId;
+        prim[i] = found ? tb.local_id[h.prim] : kInvalidId;
+        uv[2 * i] = h.u, uv[2 * i + 1] = h.v;
+      }
+      return 0;
+    });
+    return as_dict(kClosestPointFields, deliver(block, kClosestPointFields, q));
+  }
+
+  nb::object compute_distance(nb::handle points, unsigned) {
+    return point_values(points, "distance", [&](const std::vector<Vec3f>& p, float* out) { distances(p, out); });
+  }
+
+  nb::object compute_signed_distance(nb::handle points, unsigned, uint32_t nsamples, const std::string& method) {
+    const bool winding = use_winding(method, nsamples);
+    return point_values(points, "signed_distance", [&](const std::vector<Vec3f>& p, float* out) {
+      distances(p, out);
+      const std::vector<uint8_t> in = inside(p, nsamples, winding);
+      for (size_t i = 0; i < p.size(); ++i)
+        if (in[i]) out[i] = -out[i];
+    });
+  }
+
+  nb::object compute_occupancy(nb::handle points, unsigned, uint32_t nsamples, const std::string& method) {
+    const bool winding = use_winding(method, nsamples);
+    return point_values(points, "occupancy", [&](const std::vector<Vec3f>& p, float* out) {
+      const std::vector<uint8_t> in = inside(p, nsamples, winding);
+      for (size_t i = 0; i < p.size(); ++i) out[i] = in[i] ? 1.f : 0.f;
+    });
+  }
+
+  nb::object compute_winding_number(nb::handle points, float beta) {
+    if (!(beta >= 1.f)) throw nb::value_error("beta must be >= 1 (use inf for the exact sum)");
+    return point_values(points, "winding_number", [&](const std::vector<Vec3f>& p, float* out) {
+      scene_.points().winding_numbers(p.data(), p.size(), out, beta);
+    });
+  }
+
   void commit() {
     locked([&] { return &scene_.queries(); });
   }
@@ -250,6 +385,37 @@ class RaycastingScene {
   uintptr_t last_input_ptr() const { return last_input_; }
 
  private:
+  /// distance of each point to the surface (inf for an empty scene).
+  void distances(const std::vector<Vec3f>& p, float* out) {
+    std::vector<PointHit> hits(p.size());
+    scene_.points().closest_points(p.data(), p.size(), hits.data());
+    for (size_t i = 0; i < p.size(); ++i) out[i] = std::sqrt(hits[i].dist2);
+  }
+  /// 1 where a point is inside: ray parity with nsamples votes, or winding number > 1/2.
+  std::vector<uint8_t> inside(const std::vector<Vec3f>& p, uint32_t nsamples, bool winding) {
+    std::vector<uint8_t> in(p.size());
+    if (winding) {
+      std::vector<float> w(p.size());
+      scene_.points().winding_numbers(p.data(), p.size(), w.data());
+      for (size_t i = 0; i < p.size(); ++i) in[i] = w[i] > 0.5f;
+    } else {
+      parity_occupancy(scene_.tracer(), p.data(), p.size(), nsamples, in.data());
+    }
+    return in;
+  }
+  /// One float32 per point, named `name`, computed by f(points, out) without the GIL.
+  template <class F>
+  nb::object point_values(nb::handle points, const char* name, F f) {
+    const PointsQuery q = read_points(points, scene_.options().device);
+    const Field fields[] = {{name, DType::Float32, 1}};
+    ResultBlock block(BlockLayout(fields, q.points.size()).bytes, false);
+    locked([&] {
+      f(q.points, reinterpret_cast<float*>(block.data()));
+      return 0;
+    });
+    return deliver(block, fields, q)[0];
+  }
+
   static TraceOptions make_options(unsigned nthreads, nb::handle device, const std::string& accel,
                                    const std::string& triangle, const std::string& builder, const std::string& kernel) {
     TraceOptions o;
@@ -454,8 +620,33 @@ the scene. On the GPU, the kernel that reads the (..., 6) rays writes cutrace's 
 a scratch buffer the scene keeps (32 bytes per ray) between queries.
 
 count_intersections, list_intersections and back-face culling (``cull_back_faces=True``: hits
-whose geometric normal points along the ray are skipped) are walks of closest-hit queries along
-each ray, one query per hit; hits at exactly the same t (a ray through a shared edge) count once.)";
+whose geometric normal points along the ray are skipped) are the engine's walks of closest-hit
+queries along each ray (Tracer::count_hits, list_hits), one query per hit; hits at exactly the
+same t (a ray through a shared edge) count once.
+
+Point queries (compute_closest_points, compute_distance, compute_signed_distance,
+compute_occupancy, compute_winding_number) take float32 query points of shape (..., 3) and return
+results of their leading shape; they traverse a BVH of their own, built on the first point query,
+on the scene's device. Points on the GPU are copied to the host and results back (the queries run
+on the GPU either way).)";
+
+const char* kClosestPointsDoc = R"(Closest surface point of each query point (Open3D's keys).
+
+Returns a dict: ``points`` float32 (..., 3), ``geometry_ids`` and ``primitive_ids`` uint32 (...),
+``primitive_uvs`` float32 (..., 2) (barycentric weights of vertices 1 and 2), ``primitive_normals``
+float32 (..., 3) (the unit geometric normal of the closest triangle, outward on spheres). An empty
+scene gives INVALID_ID and inf points.)";
+const char* kDistanceDoc = R"(Distance of each query point to the nearest surface: float32 (...).)";
+const char* kSignedDistanceDoc = R"(Distance to the nearest surface, negative inside: float32 (...).
+
+The inside test is ``method``: "parity" (Open3D's: nsamples rays from the point, odd, each
+counting its crossings; most odd counts = inside; needs closed, non-intersecting meshes) or
+"winding" (the generalized winding number > 1/2, also right for meshes with holes or overlaps).)";
+const char* kOccupancyDoc = R"(1.0 where a query point is inside, else 0.0: float32 (...). ``method`` as in compute_signed_distance.)";
+const char* kWindingDoc = R"(Generalized winding number of each query point: float32 (...), 1 inside and 0 outside a closed,
+outward-oriented mesh. ``beta`` (>= 1) is the far-field accuracy of the hierarchical evaluation
+(Barill et al. 2018, first order): 2 is within about 0.05 of the exact sum; inf sums every triangle
+exactly.)";
 
 const char* kCastRaysDoc = R"(Nearest hit of each ray in [tnear, tfar].
 
@@ -564,6 +755,15 @@ void register_module(nb::module_& m) {
       .def("_closest_hit_raw", &RaycastingScene::closest_hit_raw, "rays"_a, "stream"_a = nb::none(),
            "The engine's closest-hit query (Tracer) on cutrace's raw rays, float32 (..., 8) = origin, tmin, "
            "direction, tmax: float32 (..., 4) hit records t, primitive id (uint32 bits), u, v.")
+      .def("compute_closest_points", &RaycastingScene::compute_closest_points, "query_points"_a, "nthreads"_a = 0,
+           kClosestPointsDoc)
+      .def("compute_distance", &RaycastingScene::compute_distance, "query_points"_a, "nthreads"_a = 0, kDistanceDoc)
+      .def("compute_signed_distance", &RaycastingScene::compute_signed_distance, "query_points"_a, "nthreads"_a = 0,
+           "nsamples"_a = 1, nb::kw_only(), "method"_a = "parity", kSignedDistanceDoc)
+      .def("compute_occupancy", &RaycastingScene::compute_occupancy, "query_points"_a, "nthreads"_a = 0,
+           "nsamples"_a = 1, nb::kw_only(), "method"_a = "parity", kOccupancyDoc)
+      .def("compute_winding_number", &RaycastingScene::compute_winding_number, "query_points"_a, nb::kw_only(),
+           "beta"_a = PointQueries::kDefaultBeta, kWindingDoc)
       .def("commit", &RaycastingScene::commit, "Builds the acceleration structure now (queries do it when needed).")
       .def_prop_ro("device", &RaycastingScene::device, "'cpu' or 'cuda'.")
       .def_prop_ro("accel", &RaycastingScene::accel)
