@@ -182,12 +182,12 @@ std::vector<nb::object> deliver(ResultBlock& host, const Field (&fields)[K], con
 }
 
 /// "parity" (Open3D's ray counting, nsamples odd) or "winding" (generalized winding number > 1/2).
-bool use_winding(const std::string& method, uint32_t nsamples) {
+InsideTest inside_test(const std::string& method, uint32_t nsamples) {
   if (nsamples == 0 || nsamples % 2 == 0)
     throw nb::value_error(("nsamples must be an odd number >= 1, got " + std::to_string(nsamples)).c_str());
-  if (method == "parity") return false;
-  if (method == "winding") return true;
-  throw nb::value_error(("method must be 'parity' or 'winding', got '" + method + "'").c_str());
+  if (method != "parity" && method != "winding")
+    throw nb::value_error(("method must be 'parity' or 'winding', got '" + method + "'").c_str());
+  return parse_inside_test(method);
 }
 
 class RaycastingScene {
@@ -341,23 +341,23 @@ class RaycastingScene {
   }
 
   nb::object compute_distance(nb::handle points, unsigned) {
-    return point_values(points, "distance", [&](const std::vector<Vec3f>& p, float* out) { distances(p, out); });
+    return point_values(points, "distance", [&](const std::vector<Vec3f>& p, float* out) {
+      distances(scene_.points(), p.data(), p.size(), out);
+    });
   }
 
   nb::object compute_signed_distance(nb::handle points, unsigned, uint32_t nsamples, const std::string& method) {
-    const bool winding = use_winding(method, nsamples);
+    const InsideTest test = inside_test(method, nsamples);
     return point_values(points, "signed_distance", [&](const std::vector<Vec3f>& p, float* out) {
-      distances(p, out);
-      const std::vector<uint8_t> in = inside(p, nsamples, winding);
-      for (size_t i = 0; i < p.size(); ++i)
-        if (in[i]) out[i] = -out[i];
+      signed_distances(scene_.points(), scene_.tracer(), p.data(), p.size(), test, nsamples, out);
     });
   }
 
   nb::object compute_occupancy(nb::handle points, unsigned, uint32_t nsamples, const std::string& method) {
-    const bool winding = use_winding(method, nsamples);
+    const InsideTest test = inside_test(method, nsamples);
     return point_values(points, "occupancy", [&](const std::vector<Vec3f>& p, float* out) {
-      const std::vector<uint8_t> in = inside(p, nsamples, winding);
+      std::vector<uint8_t> in(p.size());
+      inside(scene_.points(), scene_.tracer(), p.data(), p.size(), test, nsamples, in.data());
       for (size_t i = 0; i < p.size(); ++i) out[i] = in[i] ? 1.f : 0.f;
     });
   }
@@ -385,24 +385,6 @@ class RaycastingScene {
   uintptr_t last_input_ptr() const { return last_input_; }
 
  private:
-  /// distance of each point to the surface (inf for an empty scene).
-  void distances(const std::vector<Vec3f>& p, float* out) {
-    std::vector<PointHit> hits(p.size());
-    scene_.points().closest_points(p.data(), p.size(), hits.data());
-    for (size_t i = 0; i < p.size(); ++i) out[i] = std::sqrt(hits[i].dist2);
-  }
-  /// 1 where a point is inside: ray parity with nsamples votes, or winding number > 1/2.
-  std::vector<uint8_t> inside(const std::vector<Vec3f>& p, uint32_t nsamples, bool winding) {
-    std::vector<uint8_t> in(p.size());
-    if (winding) {
-      std::vector<float> w(p.size());
-      scene_.points().winding_numbers(p.data(), p.size(), w.data());
-      for (size_t i = 0; i < p.size(); ++i) in[i] = w[i] > 0.5f;
-    } else {
-      parity_occupancy(scene_.tracer(), p.data(), p.size(), nsamples, in.data());
-    }
-    return in;
-  }
   /// One float32 per point, named `name`, computed by f(points, out) without the GIL.
   template <class F>
   nb::object point_values(nb::handle points, const char* name, F f) {

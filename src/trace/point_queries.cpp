@@ -2,6 +2,7 @@
 // occupancy over a Tracer.
 #include "cutrace/trace/point_queries.h"
 
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -65,6 +66,36 @@ void parity_occupancy(Tracer& tracer, const Vec3f* points, size_t n, uint32_t ns
     for (uint32_t k = 0; k < nsamples; ++k) odd += counts[i * nsamples + k] & 1u;
     out[i] = odd * 2 > nsamples ? 1 : 0;
   }
+}
+
+const char* to_string(InsideTest t) { return t == InsideTest::Winding ? "winding" : "parity"; }
+InsideTest parse_inside_test(const std::string& s) {
+  if (s == "parity") return InsideTest::Parity;
+  if (s == "winding") return InsideTest::Winding;
+  throw Error("unknown inside test '" + s + "' (choose parity or winding)");
+}
+
+void distances(PointQueries& pq, const Vec3f* points, size_t n, float* out) {
+  std::vector<PointHit> hits(n);
+  pq.closest_points(points, n, hits.data());
+  for (size_t i = 0; i < n; ++i) out[i] = std::sqrt(hits[i].dist2);
+}
+
+void inside(PointQueries& pq, Tracer& tracer, const Vec3f* points, size_t n, InsideTest test, uint32_t nsamples,
+            uint8_t* out) {
+  if (test == InsideTest::Parity) return parity_occupancy(tracer, points, n, nsamples, out);
+  std::vector<float> w(n);
+  pq.winding_numbers(points, n, w.data());
+  for (size_t i = 0; i < n; ++i) out[i] = w[i] > 0.5f ? 1 : 0;
+}
+
+void signed_distances(PointQueries& pq, Tracer& tracer, const Vec3f* points, size_t n, InsideTest test,
+                      uint32_t nsamples, float* out) {
+  std::vector<uint8_t> in(n);
+  inside(pq, tracer, points, n, test, nsamples, in.data());
+  distances(pq, points, n, out);
+  for (size_t i = 0; i < n; ++i)
+    if (in[i]) out[i] = -out[i];
 }
 
 }  // namespace cutrace

@@ -6,6 +6,8 @@
 #include "cutrace/core/bits.h"
 #include "cutrace/core/error.h"
 #include "cutrace/core/file_io.h"
+#include "cutrace/trace/point_queries.h"
+#include "cutrace/trace/tracer.h"
 
 namespace cutrace {
 namespace {
@@ -101,6 +103,54 @@ void write_hits(const std::string& path, const Hit* hits, size_t n) {
 void write_occlusion(const std::string& path, const uint8_t* occluded, size_t n) {
   std::vector<unsigned char> bytes(occluded, occluded + n);
   for (auto& b : bytes) b = b != 0;
+  write_file_atomic(path, bytes);
+}
+
+std::vector<Vec3f> read_points(const std::string& path) {
+  const auto bytes = read_records(path, kRawPointBytes, "point");
+  std::vector<Vec3f> p(bytes.size() / kRawPointBytes);
+  for (size_t i = 0; i < p.size(); ++i) {
+    const unsigned char* in = bytes.data() + i * kRawPointBytes;
+    p[i] = Vec3f(get_f32(in), get_f32(in + 4), get_f32(in + 8));
+  }
+  return p;
+}
+
+void write_counts(const std::string& path, const uint32_t* counts, size_t n) {
+  std::vector<unsigned char> bytes(n * 4);
+  for (size_t i = 0; i < n; ++i) put_u32(bytes.data() + 4 * i, counts[i]);
+  write_file_atomic(path, bytes);
+}
+
+void write_listed_hits(const std::string& path, const ListedHit* hits, size_t n) {
+  std::vector<unsigned char> bytes(n * kRawListedBytes);
+  for (size_t i = 0; i < n; ++i) {
+    put_u32(bytes.data() + i * kRawListedBytes, hits[i].ray);
+    encode_hits(&hits[i].hit, 1, bytes.data() + i * kRawListedBytes + 4);
+  }
+  write_file_atomic(path, bytes);
+}
+
+void write_closest_points(const std::string& path, const PointHit* hits, size_t n) {
+  std::vector<unsigned char> bytes(n * kRawClosestPointBytes);
+  for (size_t i = 0; i < n; ++i) {
+    unsigned char* o = bytes.data() + i * kRawClosestPointBytes;
+    const PointHit& h = hits[i];
+    const bool found = h.prim != kInvalidId;
+    const Vec3f p = found ? h.point : Vec3f(INFINITY);
+    put_f32(o, p.x);
+    put_f32(o + 4, p.y);
+    put_f32(o + 8, p.z);
+    put_u32(o + 12, h.prim);
+    put_f32(o + 16, found ? h.u : 0.f);
+    put_f32(o + 20, found ? h.v : 0.f);
+  }
+  write_file_atomic(path, bytes);
+}
+
+void write_floats(const std::string& path, const float* values, size_t n) {
+  std::vector<unsigned char> bytes(n * 4);
+  for (size_t i = 0; i < n; ++i) put_f32(bytes.data() + 4 * i, values[i]);
   write_file_atomic(path, bytes);
 }
 

@@ -13,6 +13,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <string>
 
 #include "cutrace/accel/point_query.h"
 #include "cutrace/trace/tracer.h"
@@ -51,6 +52,24 @@ class PointQueries {
   TraceTiming timing_;
   std::unique_ptr<PointEngine> engine_;
 };
+
+/// How a point query decides whether a point is inside.
+enum class InsideTest : uint8_t {
+  Parity,   ///< parity_occupancy: Open3D's ray counting (closed, non-intersecting meshes)
+  Winding,  ///< generalized winding number > 1/2 (PointQueries::winding_numbers, β = kDefaultBeta)
+};
+const char* to_string(InsideTest t);
+/// "parity", "winding"; throws cutrace::Error listing the choices otherwise.
+InsideTest parse_inside_test(const std::string& s);
+
+/// out[i] = |points[i] − closest surface point| (inf for an empty scene).
+void distances(PointQueries& pq, const Vec3f* points, size_t n, float* out);
+/// out[i] = 1 where points[i] is inside by `test` (nsamples: the parity test's rays, odd).
+void inside(PointQueries& pq, Tracer& tracer, const Vec3f* points, size_t n, InsideTest test, uint32_t nsamples,
+            uint8_t* out);
+/// Distances, negative inside (Open3D's compute_signed_distance with the parity test).
+void signed_distances(PointQueries& pq, Tracer& tracer, const Vec3f* points, size_t n, InsideTest test,
+                      uint32_t nsamples, float* out);
 
 /// Inside test by ray parity, as Open3D's compute_occupancy: from each point, `nsamples` rays (odd;
 /// the first along a fixed skew direction, the others in directions drawn from a fixed seed) count
