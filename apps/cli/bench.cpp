@@ -20,6 +20,7 @@
 #include "cutrace/core/rng.h"
 #include "cutrace/render/ray_kinds.h"
 #include "cutrace/scene/loaders.h"
+#include "cutrace/trace/point_queries.h"
 #include "cutrace/trace/ray_io.h"
 #include "cutrace/trace/tracer.h"
 
@@ -102,6 +103,70 @@ size_t validate(const Scene& scene, const TraceOptions& opt, const std::vector<R
 
 }  // namespace
 
+/// The closest-point query kind: `n` points, half the primary rays' hit points moved off the
+/// surface by up to 2 % of the scene's diagonal, half uniform in the scene's box grown by 10 %;
+/// timed over the runs, a sample validated against testing every primitive (equal squared
+/// distance). Returns the record; `bad` counts the disagreements.
+nlohmann::json bench_closest_points(const Scene& scene, const std::vector<Ray>& primary, const std::vector<Hit>& primary_hits,
+                                    const BenchOptions& o, DeviceKind device, size_t* bad) {
+  const Aabb b = scene.bounds();
+  const Vec3f ext = b.extent();
+  const float diag = length(ext);
+  Pcg32 rng(0xC105E);
+  auto u = [&] { return rng.next_float() * 2.f - 1.f; };
+  std::vector<Vec3f> near;
+  for (size_t i = 0; i < primary.size(); ++i)
+    if (!primary_hits.empty() && primary_hits[i].valid()) near.push_back(ray_at(primary[i], primary_hits[i].t));
+  std::vector<Vec3f> pts(o.points);
+  for (size_t i = 0; i < pts.size(); ++i) {
+    if (i % 2 == 0 && !near.empty()) pts[i] = near[rng.next_u32() % near.size()] + Vec3f(u(), u(), u()) * (0.02f * diag);
+    else pts[i] = b.center() + ext * Vec3f(u(), u(), u()) * 0.55f;
+  }
+  TraceOptions opt;
+  opt.device = device;
+  opt.threads = o.threads;
+  opt.build.threads = o.threads;
+  const auto t_build = Clock::now();
+  PointQueries pq(scene, opt);
+  const double setup_ms = ms_since(t_build);
+  std::vector<PointHit> hits(pts.size());
+  auto once = [&] {
+    pq.closest_points(pts.data(), pts.size(), hits.data());
+    return pq.last_timing().trace_ms;
+  };
+  for (int w = 0; w < o.warmup; ++w) once();
+  std::vector<double> ms;
+  for (int r = 0; r < o.runs; ++r) ms.push_back(once());
+  const std::vector<PackedPrim> prims = scene.packed_primitives();
+  const size_t checked = std::min(o.validate, pts.size());
+  *bad = 0;
+  for (size_t k = 0; k < checked; ++k) {
+    const size_t i = pts.size() == checked ? k : size_t(rng.next_u32()) % pts.size();
+    PointHit want;
+    for (const PackedPrim& p : prims) test_closest_point(p, pts[i], want);
+    if (want.dist2 != hits[i].dist2) ++*bad;
+  }
+  const double med = median(ms);
+  nlohmann::json rec;
+  rec["query"] = "closest-point";
+  rec["triangles"] = scene.num_triangles();
+  rec["accel"] = "bvh";
+  rec["builder"] = "sah";
+  rec["device"] = to_string(device);
+  rec["points"] = pts.size();
+  rec["runs"] = o.runs;
+  rec["ms_median"] = med;
+  rec["ms_min"] = *std::min_element(ms.begin(), ms.end());
+  rec["ms_max"] = *std::max_element(ms.begin(), ms.end());
+  rec["mpoints_per_s"] = *bad == 0 ? nlohmann::json(pts.size() / (med * 1e3)) : nlohmann::json(nullptr);
+  rec["setup_ms"] = setup_ms;  // BVH build, winding data, uploads
+  rec["accel_bytes"] = pq.bytes();
+  rec["validated_points"] = checked;
+  rec["validation"] = *bad == 0 ? "ok" : "FAILED";
+  rec["mismatches"] = *bad;
+  return rec;
+}
+
 int run_bench(const BenchOptions& o) {
   const std::string views_file = o.views_file.empty() ? o.scenes_dir + "/views.json" : o.views_file;
   std::vector<View> views = read_views(views_file);
@@ -155,6 +220,14 @@ int run_bench(const BenchOptions& o) {
         variants.push_back({a, BruteMapping::RayPerThread, b, k});
       }
   }
+  bool query_rays = false, query_points = false;
+  for (const auto& q : split_list(o.queries)) {
+    if (q == "rays") query_rays = true;
+    else if (q == "closest-point") query_points = true;
+    else throw Error("--query: unknown query kind '" + q + "' (choose rays, closest-point)");
+  }
+  if (!query_rays) variants.clear();
+  if (query_points && o.points == 0) throw Error("--points must be at least 1");
   const TriangleAlgo algo = parse_triangle_algo(o.triangle);
   if (o.runs < 1) throw Error("--runs must be at least 1");
   const std::string card = device == DeviceKind::Cuda ? cuda_device_description() : cpu_description(o.threads);
@@ -251,6 +324,7 @@ int run_bench(const BenchOptions& o) {
         }
         nlohmann::json rec;
         rec["scene"] = view.name;
+        rec["query"] = "rays";
         rec["triangles"] = scene.num_triangles();
         rec["accel"] = to_string(accel);
         const bool binary = has_binary_bvh(accel);
@@ -323,6 +397,27 @@ int run_bench(const BenchOptions& o) {
         std::fflush(stdout);
       }
     }
+    if (query_points) {
+      if (primary_hits.empty()) {  // the near-surface points start at the primary hits
+        Tracer tracer(scene, TraceOptions{DeviceKind::Cpu, AccelKind::Bvh});
+        primary_hits.resize(primary.size());
+        tracer.closest_hit(primary.data(), primary.size(), primary_hits.data());
+      }
+      size_t bad = 0;
+      nlohmann::json rec = bench_closest_points(scene, primary, primary_hits, o, device, &bad);
+      rec["scene"] = view.name;
+      rec["card"] = card;
+      rec["load_ms"] = load_ms;
+      rec["commit"] = o.commit.empty() ? CUTRACE_GIT_COMMIT : o.commit;
+      rec["date"] = utc_now();
+      if (bad) ++failures;
+      std::printf("%-10s %-14s %-6s %9zu points %10.2f ms %10s Mpoints/s  setup %9.2f ms  %s (%zu/%zu)\n",
+                  view.name.c_str(), "closest-point", to_string(device), o.points, rec["ms_median"].get<double>(),
+                  bad ? "-" : std::to_string(rec["mpoints_per_s"].get<double>()).c_str(), rec["setup_ms"].get<double>(),
+                  bad ? "FAILED" : "ok", rec["validated_points"].get<size_t>() - bad, rec["validated_points"].get<size_t>());
+      std::fflush(stdout);
+      records.push_back(rec);
+    }
   }
   // write all records at once, atomically
   std::string lines;
@@ -347,6 +442,9 @@ Command add_bench_command(CLI::App& app) {
   cmd->add_option("--variant", bo->variants, "Comma-separated brute-force GPU thread mappings")->capture_default_str();
   cmd->add_option("--kernel", bo->kernels, "Comma-separated kernel organisations of the structures: megakernel, persistent, wavefront (bvh only)")
       ->capture_default_str();
+  cmd->add_option("--query", bo->queries, "Comma-separated query kinds: rays (the --ray-kind rays on every --accel), closest-point")
+      ->capture_default_str();
+  cmd->add_option("--points", bo->points, "Query points of the closest-point kind")->capture_default_str()->check(number_in(1, 1e9));
   cmd->add_option("--device", bo->device, "cuda or cpu")->capture_default_str();
   cmd->add_option("--triangle", bo->triangle, "ray-triangle test")->capture_default_str();
   cmd->add_option("--width", bo->width, "Image width")->capture_default_str()->check(image_side_range());

@@ -14,6 +14,10 @@ struct BenchOptions {
   std::string builders = "sah";                 ///< comma-separated BVH builders (bvh, bvh-stackless, cwbvh)
   std::string variants = "ray-per-thread,shared-triangles,ray-per-block";  ///< brute-force GPU mappings
   std::string kernels = "megakernel";  ///< kernel organisations of the structures (TraceKernel)
+  /// comma-separated query kinds: rays (the ray kinds above, on every structure) and/or
+  /// closest-point (PointQueries on points near and around the surface, docs/queries.md)
+  std::string queries = "rays";
+  size_t points = 1000000;  ///< query points of the closest-point kind
   std::string device = "cuda";
   std::string triangle = "watertight";
   uint32_t width = 1920, height = 1080;

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <memory>
 
+#include "cli_util.h"
 #include "commands.h"
 #include "cutrace/core/error.h"
 #include "cutrace/core/file_io.h"
@@ -36,12 +37,6 @@ Query parse_query(const std::string& s) {
               "' (choose closest, any, count, list, closest-point, distance, signed-distance or occupancy)");
 }
 bool is_point_query(Query q) { return q >= Query::ClosestPoint; }
-
-/// The median of the run times, ms.
-double median(std::vector<double> ms) {
-  std::sort(ms.begin(), ms.end());
-  return ms.empty() ? 0.0 : (ms.size() % 2 ? ms[ms.size() / 2] : 0.5 * (ms[ms.size() / 2 - 1] + ms[ms.size() / 2]));
-}
 
 /// --query closest-point | distance | signed-distance | occupancy: points in, one record per point out.
 int run_point_query(const TraceCommand& c, Query q) {
@@ -89,7 +84,7 @@ int run_point_query(const TraceCommand& c, Query q) {
                 scene.num_spheres(), to_string(opt.device), c.query.c_str());
     if (q == Query::SignedDistance || q == Query::Occupancy)
       std::printf(" (%s%s)", to_string(test), test == InsideTest::Parity ? (", " + std::to_string(c.nsamples) + " rays").c_str() : "");
-    const double med = median(ms);
+    const double med = ms.empty() ? 0.0 : median(ms);
     std::printf("\n  points %zu\n  load %.1f ms, build %.1f ms, query %.3f ms (median of %zu), %.2f Mpoints/s -> %s\n", n,
                 load_ms, build_ms, med, ms.size(), med > 0.0 ? double(n) / (med * 1e3) : 0.0, c.out.c_str());
   }
@@ -153,7 +148,7 @@ int run_trace(const TraceCommand& c) {
     }
   }
   if (q == Query::List) nhit = listed.size();
-  const double med = median(ms);
+  const double med = ms.empty() ? 0.0 : median(ms);
   if (!c.quiet) {
     const char* kind[] = {"closest hit", "any hit", "count", "list"};
     std::printf("cutrace trace: %s: %u triangles, %u spheres | device %s, accel %s, %s test, %s%s\n", c.scene.c_str(),

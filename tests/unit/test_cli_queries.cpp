@@ -17,6 +17,7 @@
 #include "cutrace/scene/loaders.h"
 #include "cutrace/trace/point_queries.h"
 #include "cutrace/trace/ray_io.h"
+#include "test_util.h"
 
 namespace fs = std::filesystem;
 using namespace cutrace;
@@ -154,4 +155,26 @@ TEST_F(CliQueries, BadCombinationsWriteNothing) {
     EXPECT_NE(out.find("error"), std::string::npos) << args << "\n" << out;
     EXPECT_FALSE(fs::exists(path("out"))) << args;
   }
+}
+
+// The closest-point query kind of `cutrace bench`: one validated record per view next to the rays'.
+TEST_F(CliQueries, BenchClosestPointKind) {
+  const std::string scenes = test::scenes_dir();
+  if (!fs::exists(scenes + "/teapot.ply") || !fs::exists(scenes + "/views.json"))
+    GTEST_SKIP() << "shared scenes not found at " << scenes << " (set CUTRACE_SCENES)";
+  std::string out;
+  ASSERT_EQ(run_cli("bench --scenes-dir " + scenes + " --scene teapot --device cpu --query rays,closest-point --points 3000"
+                    " --width 32 --height 32 --runs 1 --validate 200 -o " + path("b.jsonl"), &out), 0) << out;
+  std::ifstream f(path("b.jsonl"));
+  std::string line;
+  size_t rays = 0, points = 0;
+  while (std::getline(f, line)) {
+    EXPECT_NE(line.find("\"validation\":\"ok\""), std::string::npos) << line;
+    rays += line.find("\"query\":\"rays\"") != std::string::npos;
+    points += line.find("\"query\":\"closest-point\"") != std::string::npos && line.find("\"mpoints_per_s\"") != std::string::npos;
+  }
+  EXPECT_EQ(rays, 1u);
+  EXPECT_EQ(points, 1u);
+  EXPECT_EQ(run_cli("bench --scenes-dir " + scenes + " --scene teapot --device cpu --query nearest -o " + path("x.jsonl")), 1);
+  EXPECT_FALSE(fs::exists(path("x.jsonl")));
 }
