@@ -162,7 +162,6 @@ void Tracer::list_hits_device(const Ray* d_rays, size_t n, uint32_t* d_splits,
                               const std::function<ListedHit*(size_t)>& allocate, const HitFilter& f, void* stream) {
   walker().list({d_rays, n, f.cull_back_faces, true, stream}, d_splits, allocate, timing_);
 }
-Vec3f Tracer::geometric_normal(uint32_t prim, Vec3f p) const { return cutrace::geometric_normal(faces_->view(), prim, p); }
 size_t Tracer::accel_bytes() const { return backend_->accel_bytes(); }
 const AccelBuildStats& Tracer::build_stats() const { return backend_->build_stats(); }
 KernelInfo Tracer::kernel_info(bool any_hit) const { return backend_->kernel_info(any_hit); }

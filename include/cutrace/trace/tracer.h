@@ -163,9 +163,6 @@ class Tracer {
                         const std::function<ListedHit*(size_t)>& allocate, const HitFilter& filter = {},
                         void* stream = nullptr);
 
-  /// Unit geometric normal of primitive `prim` at surface point `p` (triangles: (v1 − v0) × (v2 − v0)).
-  Vec3f geometric_normal(uint32_t prim, Vec3f p) const;
-
   const TraceOptions& options() const { return opt_; }
   const TraceTiming& last_timing() const { return timing_; }
   /// Bytes of acceleration data on the backend's device (structure + primitive records).
