@@ -58,7 +58,7 @@ else()
   set(CUTRACE_FMAD_FLAG --fmad=false)
 endif()
 target_compile_options(cutrace_lib PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${CUTRACE_WARNINGS}>
-                       $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -lineinfo -Xptxas=-warn-spills ${CUTRACE_FMAD_FLAG}>)
+                       $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr --extended-lambda -lineinfo -Xptxas=-warn-spills ${CUTRACE_FMAD_FLAG}>)
 set_target_properties(cutrace_lib PROPERTIES POSITION_INDEPENDENT_CODE ON CUDA_SEPARABLE_COMPILATION OFF)
 if(CUTRACE_HAS_CUDA)
   find_package(CUDAToolkit REQUIRED)

@@ -18,6 +18,10 @@ struct BenchOptions {
   /// TraceOptions::image_width) or `rows` (ray i on thread i); other kinds are not images: rows
   std::string ray_orders = "tiles";
   std::string cpu_traversal = "auto";  ///< CPU traversal of bvh (CpuTraversal)
+  /// comma-separated query kinds: rays (the ray kinds above, on every structure) and/or
+  /// closest-point (PointQueries on points near and around the surface, docs/queries.md)
+  std::string queries = "rays";
+  size_t points = 1000000;  ///< query points of the closest-point kind
   std::string device = "cuda";
   std::string triangle = "watertight";
   uint32_t width = 1920, height = 1080;

@@ -5,23 +5,10 @@
 #include <stdexcept>
 #include <string>
 
+#include "cutrace/accel/faces.h"
 #include "cutrace/scene/scene.h"
 
 namespace cutrace::py {
-namespace {
-
-/// Unit (v1 - v0) × (v2 - v0), computed in double; zero for a degenerate triangle.
-Vec3f unit_normal(Vec3f v0, Vec3f v1, Vec3f v2) {
-  const double e1[3] = {double(v1.x) - v0.x, double(v1.y) - v0.y, double(v1.z) - v0.z};
-  const double e2[3] = {double(v2.x) - v0.x, double(v2.y) - v0.y, double(v2.z) - v0.z};
-  const double n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
-  const double len = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-  if (!(len > 0.0)) return Vec3f();
-  return Vec3f(float(n[0] / len), float(n[1] / len), float(n[2] / len));
-}
-
-}  // namespace
-
 uint32_t GeometryScene::next_geometry_id(size_t prims) const {
   const uint64_t total = uint64_t(num_triangles()) + num_spheres() + prims;
   if (total >= kInvalidId) throw std::invalid_argument("a scene holds at most 2^32 - 2 primitives");
@@ -45,6 +32,7 @@ uint32_t GeometryScene::add_triangles(const std::vector<Vec3f>& vertices, const 
   for (int64_t i : indices) indices_.push_back(base + uint32_t(i));
   queries_.reset();
   tracer_.reset();
+  points_.reset();
   return id;
 }
 
@@ -57,12 +45,14 @@ uint32_t GeometryScene::add_spheres(const std::vector<Sphere>& spheres) {
   spheres_.insert(spheres_.end(), spheres.begin(), spheres.end());
   queries_.reset();
   tracer_.reset();
+  points_.reset();
   return id;
 }
 
 void GeometryScene::commit() {
   queries_.reset();
   tracer_.reset();
+  points_.reset();
   const uint32_t nt = num_triangles(), np = nt + num_spheres();
   HostTables t;
   t.num_triangles = nt;
@@ -78,14 +68,11 @@ void GeometryScene::commit() {
   }
   t.tri_normal.resize(nt);
   for (uint32_t i = 0; i < nt; ++i)
-    t.tri_normal[i] = unit_normal(positions_[indices_[3 * i]], positions_[indices_[3 * i + 1]], positions_[indices_[3 * i + 2]]);
+    t.tri_normal[i] = unit_triangle_normal(positions_[indices_[3 * i]], positions_[indices_[3 * i + 1]], positions_[indices_[3 * i + 2]]);
   t.spheres = spheres_;
   tables_ = std::move(t);
 
-  Scene scene;
-  scene.positions = positions_;
-  scene.indices = indices_;
-  scene.spheres = spheres_;
+  const Scene scene = as_scene();
   TraceOptions opt = opt_;
   if (np == 0) opt.accel = AccelKind::Brute;  // nothing to build: every ray misses
   tracer_ = std::make_unique<Tracer>(scene, opt);
@@ -96,6 +83,25 @@ void GeometryScene::commit() {
 QueryBackend& GeometryScene::queries() {
   if (!queries_) commit();
   return *queries_;
+}
+
+Scene GeometryScene::as_scene() const {
+  Scene scene;
+  scene.positions = positions_;
+  scene.indices = indices_;
+  scene.spheres = spheres_;
+  return scene;
+}
+
+PointQueries& GeometryScene::points() {
+  if (!queries_) commit();
+  if (!points_) points_ = std::make_unique<PointQueries>(as_scene(), opt_);
+  return *points_;
+}
+
+const HostTables& GeometryScene::tables() {
+  if (!queries_) commit();
+  return tables_;
 }
 
 Tracer& GeometryScene::tracer() {

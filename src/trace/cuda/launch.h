@@ -7,7 +7,8 @@
 
 namespace cutrace::cuda {
 
-/// Arguments every trace launch takes. Exactly one of hits/occ is set (closest hit / any hit).
+/// Arguments every trace launch takes: any_hit says which query, and hits (closest hit) or occ
+/// (any hit) is its output.
 struct LaunchArgs {
   const PackedPrim* prims;
   uint32_t num_prims;
@@ -21,6 +22,7 @@ struct LaunchArgs {
   uint32_t* counter = nullptr;                   ///< persistent kernels: two device words, the 64-bit ray fetch counter
   RebaseFrame rebase;                            ///< far origins are re-based against this box (accel/rebase.h)
   uint32_t image_width = 0;                      ///< TraceOptions::image_width: 8×4 tiles per warp (trace/tile_order.h)
+  bool any_hit = false;                          ///< any-hit query (occ) rather than closest hit (hits)
 };
 
 /// Blocks of `block` threads that fill the GPU once with `kernel` (SMs × resident blocks per SM).

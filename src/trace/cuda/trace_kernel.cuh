@@ -48,7 +48,7 @@ __global__ void __launch_bounds__(kTraceBlock) trace_persistent_kernel(typename 
 template <class Accel, TriangleAlgo A>
 void launch_trace_kernel(const typename Accel::View& view, const LaunchArgs& a, KernelInfo* info = nullptr) {
   const uint32_t blocks = uint32_t((tile_order_slots(a.n, a.image_width) + kTraceBlock - 1) / kTraceBlock);
-  const bool any = a.occ != nullptr;
+  const bool any = a.any_hit;
   const bool persistent = a.kernel == TraceKernel::Persistent && !a.stats;
   if (persistent) {
     const void* k = any ? reinterpret_cast<const void*>(trace_persistent_kernel<Accel, A, true>)
