@@ -38,24 +38,12 @@ set(CUTRACE_WARNINGS -Wall -Wextra)
 # and return bit-identical hits (the oracle tests compare them exactly, ties aside).
 add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off>)
 
-# ---- the library: core headers + host code + (optionally) CUDA kernels
-file(GLOB CUTRACE_SOURCES CONFIGURE_DEPENDS
-     src/core/*.cpp src/scene/*.cpp src/builders/*.cpp src/trace/*.cpp src/trace/cpu/*.cpp src/render/*.cpp)
-if(CUTRACE_HAS_CUDA)
-  file(GLOB CUTRACE_CUDA_SOURCES CONFIGURE_DEPENDS src/core/cuda/*.cu src/trace/cuda/*.cu src/builders/cuda/*.cu src/render/*.cu)
-  list(APPEND CUTRACE_SOURCES ${CUTRACE_CUDA_SOURCES})
-endif()
-add_library(cutrace_lib STATIC ${CUTRACE_SOURCES})
-target_include_directories(cutrace_lib PUBLIC include PRIVATE src)
-target_compile_definitions(cutrace_lib PUBLIC CUTRACE_HAS_CUDA=${CUTRACE_HAS_CUDA})
-target_link_libraries(cutrace_lib PUBLIC Threads::Threads PRIVATE nlohmann_json::nlohmann_json ZLIB::ZLIB)
-target_compile_options(cutrace_lib PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${CUTRACE_WARNINGS}>
-                       $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -lineinfo -Xptxas=-warn-spills --fmad=false>)
-set_target_properties(cutrace_lib PROPERTIES POSITION_INDEPENDENT_CODE ON CUDA_SEPARABLE_COMPILATION OFF)
+# ---- the library: one target per layer (src/CMakeLists.txt), cutrace_lib = all of them
+include(GNUInstallDirs)
 if(CUTRACE_HAS_CUDA)
   find_package(CUDAToolkit REQUIRED)
-  target_link_libraries(cutrace_lib PUBLIC CUDA::cudart_static)
 endif()
+add_subdirectory(src)
 # binaries carried to other machines: no shared libstdc++/libgcc
 set(CUTRACE_STATIC_RUNTIME -static-libstdc++ -static-libgcc)
 
@@ -90,6 +78,24 @@ if(CUTRACE_FUZZ)
     message(FATAL_ERROR "CUTRACE_FUZZ=ON needs clang (configure with CC=clang CXX=clang++)")
   endif()
   add_subdirectory(tests/fuzz)
+endif()
+
+# ---- the C++ package: `cmake --install BUILD --prefix DIR`, then find_package(cutrace) and link
+# cutrace::cutrace (README, "Library"; tests/install builds a consumer against it). Not in wheels.
+if(NOT SKBUILD)
+  include(CMakePackageConfigHelpers)
+  set(CUTRACE_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/cutrace)
+  install(TARGETS ${CUTRACE_LIBRARY_TARGETS} EXPORT cutraceTargets
+          ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(DIRECTORY include/cutrace DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(TARGETS cutrace RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  install(EXPORT cutraceTargets NAMESPACE cutrace:: DESTINATION ${CUTRACE_CMAKE_DIR})
+  configure_package_config_file(cmake/cutraceConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/cutraceConfig.cmake
+                                INSTALL_DESTINATION ${CUTRACE_CMAKE_DIR})
+  write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/cutraceConfigVersion.cmake
+                                   COMPATIBILITY SameMinorVersion)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/cutraceConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/cutraceConfigVersion.cmake
+          DESTINATION ${CUTRACE_CMAKE_DIR})
 endif()
 
 # ---- tests

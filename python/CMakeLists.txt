@@ -23,17 +23,20 @@ else()
   add_library(cutrace_py_cuda STATIC src/gpu_queries_stub.cpp)
   target_compile_options(cutrace_py_cuda PRIVATE ${CUTRACE_WARNINGS})
 endif()
-target_include_directories(cutrace_py_cuda PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(cutrace_py_cuda PRIVATE cutrace_lib)
 set_target_properties(cutrace_py_cuda PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 nanobind_add_module(_cutrace NB_STATIC NOMINSIZE
                     src/module.cpp src/arrays.cpp src/geometry_scene.cpp src/cpu_queries.cpp)
-target_include_directories(_cutrace PRIVATE ${PROJECT_SOURCE_DIR}/src)
-# Debian's libz.a is not position-independent: the module takes zlib from the shared library,
-# listed before the static one cutrace_lib brings along, so that archive adds nothing.
+# Debian's libz.a is not position-independent: the module takes zlib from the shared library, placed
+# right after the library that uses it (cutrace_third_party, in CUTRACE_LINK_ORDER) and so before the
+# static one the library brings along, which then adds nothing.
 find_library(CUTRACE_ZLIB_SHARED NAMES libz.so libz.so.1 REQUIRED)
-target_link_libraries(_cutrace PRIVATE cutrace_py_cuda cutrace_lib "${CUTRACE_ZLIB_SHARED}")
+list(FIND CUTRACE_LINK_ORDER cutrace_third_party at)
+math(EXPR at "${at} + 1")
+set(CUTRACE_PY_LINK ${CUTRACE_LINK_ORDER})
+list(INSERT CUTRACE_PY_LINK ${at} "${CUTRACE_ZLIB_SHARED}")
+target_link_libraries(_cutrace PRIVATE cutrace_py_cuda ${CUTRACE_PY_LINK})
 target_compile_options(_cutrace PRIVATE ${CUTRACE_WARNINGS})
 target_compile_definitions(_cutrace PRIVATE CUTRACE_VERSION="${PROJECT_VERSION}")
 target_link_options(_cutrace PRIVATE ${CUTRACE_STATIC_RUNTIME})

@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "cutrace/accel/structures.h"
 #include "cutrace/core/error.h"
 #include "cutrace/core/rng.h"
 #include "cutrace/render/ray_kinds.h"
@@ -144,11 +145,12 @@ int run_bench(const BenchOptions& o) {
         variants.push_back({a, BruteMapping::RayPerThread, BvhBuilder::Sah, TraceKernel::Megakernel});
       continue;
     }
-    const bool over_bvh = a == AccelKind::Bvh || a == AccelKind::BvhStackless || a == AccelKind::Cwbvh;
-    for (BvhBuilder b : over_bvh ? builders : std::vector<BvhBuilder>{BvhBuilder::Sah})
+    const StructureInfo& info = structure_info(a);
+    for (BvhBuilder b : info.binary_bvh ? builders : std::vector<BvhBuilder>{BvhBuilder::Sah})
       for (TraceKernel k : kernels) {
-        if (k == TraceKernel::Wavefront && a != AccelKind::Bvh) {
-          std::printf("(no wavefront kernels for %s: they exist for bvh only)\n", to_string(a));
+        if (k == TraceKernel::Wavefront && !info.wavefront) {
+          std::printf("(no wavefront kernels for %s: they exist for %s only)\n", to_string(a),
+                      structure_names(", ", &StructureInfo::wavefront).c_str());
           continue;
         }
         variants.push_back({a, BruteMapping::RayPerThread, b, k});
@@ -251,7 +253,7 @@ int run_bench(const BenchOptions& o) {
         rec["scene"] = view.name;
         rec["triangles"] = scene.num_triangles();
         rec["accel"] = to_string(accel);
-        const bool binary = accel == AccelKind::Bvh || accel == AccelKind::BvhStackless || accel == AccelKind::Cwbvh;
+        const bool binary = structure_info(accel).binary_bvh;
         rec["builder"] = binary ? nlohmann::json(to_string(builder)) : nlohmann::json(nullptr);
         rec["ray_kind"] = kind_name(kind);
         rec["variant"] = device == DeviceKind::Cpu ? "cpu-threads" : (accel == AccelKind::Brute ? to_string(mapping) : to_string(kernel));

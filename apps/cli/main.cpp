@@ -16,6 +16,7 @@
 #include "bench.h"
 #include "cli_util.h"
 #include "views.h"
+#include "cutrace/accel/structures.h"
 #include "cutrace/builders/builder.h"
 #include "cutrace/core/error.h"
 #include "cutrace/render/renderer.h"
@@ -322,6 +323,7 @@ int main(int argc, char** argv) {
   app.name("cutrace");
   app.require_subcommand(1);
   app.set_version_flag("--version", "cutrace 0.1.0");
+  const std::string kBinaryBvhNames = structure_names(", ", &StructureInfo::binary_bvh);
 
   std::string scene, out, device = "auto", camera, up, view, tri = "watertight", accel = "bvh", builder = "sah";
   std::string info_device = "cpu";
@@ -346,9 +348,9 @@ int main(int argc, char** argv) {
   render_cmd->add_option("--light", lights, "point light x,y,z[,intensity] (repeatable; replaces the scene's)");
   render_cmd->add_option("--view", view, "standard view FILE:NAME from a views.json (camera and light)");
   render_cmd->add_option("--triangle", tri, "ray-triangle test: lecture, moller-trumbore, watertight")->capture_default_str();
-  render_cmd->add_option("--accel", accel, "acceleration structure: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
+  render_cmd->add_option("--accel", accel, "acceleration structure: " + structure_names())
       ->capture_default_str();
-  render_cmd->add_option("--builder", builder, "BVH builder for bvh, bvh-stackless, cwbvh: sah, lbvh, ploc")->capture_default_str();
+  render_cmd->add_option("--builder", builder, "BVH builder for " + kBinaryBvhNames + ": sah, lbvh, ploc")->capture_default_str();
   render_cmd->add_option("--grid-lambda", grid_lambda, "grid and hgrid: cells per primitive (the density λ)")->capture_default_str();
   render_cmd->add_option("--threads", threads, "CPU threads (0 = all)");
   render_cmd->add_flag("-q,--quiet", quiet, "No progress bar or summary");
@@ -357,7 +359,7 @@ int main(int argc, char** argv) {
   info_cmd->add_option("scene", scene, "Scene file, or 'demo'")->required();
   info_cmd->add_flag("--json", as_json, "Print JSON");
   info_cmd->add_option("--accel", info_accels, "Build these structures and print their statistics (repeatable or comma-separated, or 'all')");
-  info_cmd->add_option("--builder", builder, "BVH builders for bvh, bvh-stackless, cwbvh (comma-separated): sah, lbvh, ploc")
+  info_cmd->add_option("--builder", builder, "BVH builders for " + kBinaryBvhNames + " (comma-separated): sah, lbvh, ploc")
       ->capture_default_str();
   info_cmd->add_option("--device", info_device, "where to build: cpu, or cuda (lbvh and ploc then build on the GPU)")
       ->capture_default_str();
@@ -371,9 +373,9 @@ int main(int argc, char** argv) {
   bench_cmd->add_option("--views", bo.views_file, "views.json to read (default: <scenes-dir>/views.json)");
   bench_cmd->add_option("--scene", bo.scenes, "Comma-separated view names (default: all)");
   bench_cmd->add_option("--ray-kind", bo.ray_kinds, "Comma-separated: primary, shadow, ao, diffuse")->capture_default_str();
-  bench_cmd->add_option("--accel", bo.accels, "Comma-separated structures: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
+  bench_cmd->add_option("--accel", bo.accels, "Comma-separated structures: " + structure_names())
       ->capture_default_str();
-  bench_cmd->add_option("--builder", bo.builders, "Comma-separated BVH builders for bvh, bvh-stackless, cwbvh: sah, lbvh, ploc")
+  bench_cmd->add_option("--builder", bo.builders, "Comma-separated BVH builders for " + kBinaryBvhNames + ": sah, lbvh, ploc")
       ->capture_default_str();
   bench_cmd->add_option("--variant", bo.variants, "Comma-separated brute-force GPU thread mappings")->capture_default_str();
   bench_cmd->add_option("--kernel", bo.kernels, "Comma-separated kernel organisations of the structures: megakernel, persistent, wavefront (bvh only)")
@@ -401,7 +403,7 @@ int main(int argc, char** argv) {
   trace_cmd->add_option("-o,--out", tc.out,
                         "Hits: [N] × (float t, uint32 primitive id, float u, float v); with --any-hit one byte per ray")
       ->required();
-  trace_cmd->add_option("--accel", tc.accel, "acceleration structure: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
+  trace_cmd->add_option("--accel", tc.accel, "acceleration structure: " + structure_names())
       ->capture_default_str();
   trace_cmd->add_option("--device", tc.device, "cpu, cuda, or auto (cuda when a GPU is usable)")->capture_default_str();
   trace_cmd->add_flag("--any-hit", tc.any_hit, "Occlusion queries: write 1 (something in [tmin, tmax]) or 0 per ray");
@@ -431,7 +433,7 @@ int main(int argc, char** argv) {
       return cmd_render(scene, out, width, height, device, depth, camera, up, fov, lights, view, tri, accel, builder, grid_lambda,
                         threads, quiet);
     if (info_accels.size() == 1 && info_accels[0] == "all")
-      info_accels = {"brute", "grid", "hgrid", "bvh", "bvh-stackless", "kdtree", "cwbvh"};
+      info_accels = split_list(structure_names(","));
     return cmd_info(scene, as_json, info_accels, builder, info_device, grid_lambda, threads);
   } catch (const OutOfMemoryError& e) {
     std::fprintf(stderr, "cutrace: error: %s\n", e.what());

@@ -6,7 +6,7 @@ message(STATUS "cutrace: Embree peer against Embree ${embree_VERSION}")
 
 add_executable(embree_peer embree_peer.cpp)
 target_link_libraries(embree_peer PRIVATE cutrace_lib embree CLI11::CLI11 nlohmann_json::nlohmann_json)
-target_include_directories(embree_peer PRIVATE ${PROJECT_SOURCE_DIR}/src ${PROJECT_SOURCE_DIR}/apps/cli)
+target_include_directories(embree_peer PRIVATE ${PROJECT_SOURCE_DIR}/apps/cli)
 target_compile_options(embree_peer PRIVATE ${CUTRACE_WARNINGS})
 if(CUTRACE_GIT_COMMIT)
   target_compile_definitions(embree_peer PRIVATE CUTRACE_GIT_COMMIT="${CUTRACE_GIT_COMMIT}")

@@ -26,6 +26,7 @@ from ._cutrace import (
     icosphere,
     load,
     render,
+    structures,
     write_image,
 )
 
@@ -40,5 +41,6 @@ __all__ = [
     "icosphere",
     "load",
     "render",
+    "structures",
     "write_image",
 ]

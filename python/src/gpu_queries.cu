@@ -7,7 +7,7 @@
 #include <cuda/std/functional>
 
 #include "query_pipeline.h"
-#include "core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/cuda_util.h"
 
 namespace cutrace::py {
 namespace gpu {

@@ -13,6 +13,7 @@
 #include <mutex>
 
 #include "arrays.h"
+#include "cutrace/accel/structures.h"
 #include "cutrace/core/error.h"
 #include "cutrace/render/image.h"
 #include "cutrace/render/renderer.h"
@@ -596,6 +597,22 @@ void register_module(nb::module_& m) {
         "up"_a = std::vector<float>{0.f, 1.f, 0.f}, "fov"_a = 45.f,
         "Primary rays of a pinhole camera (cutrace's convention, vertical fov in degrees): float32 (height, width, 6).");
   m.def("cuda_available", [] { return cuda_available(); }, "Whether a CUDA device can be used.");
+  m.def("structures", [] {
+    nb::list out;
+    for (const StructureInfo& row : kStructureTable) {
+      nb::list kernels;
+      kernels.append(to_string(TraceKernel::Megakernel));
+      if (row.persistent) kernels.append(to_string(TraceKernel::Persistent));
+      if (row.wavefront) kernels.append(to_string(TraceKernel::Wavefront));
+      nb::dict d;
+      d["name"] = row.name;
+      d["binary_bvh"] = row.binary_bvh;
+      d["kernels"] = kernels;
+      out.append(d);
+    }
+    return out;
+  }, "The acceleration structures, brute force first: for each a dict of its ``name`` (the ``accel`` argument), "
+     "``binary_bvh`` (a layout of the binary BVH: ``builder`` applies) and the ``kernels`` it runs with.");
   m.def("cuda_device_description", &cuda_device_description, "The CUDA device, or why there is none.");
   m.def("_to_device", &to_device, "array"_a, "A device copy of a C-contiguous host array (DLPack, cuda:0).");
   m.def("_to_host", &to_host, "array"_a, "A NumPy copy of a contiguous array.");

@@ -6,6 +6,7 @@
 #include "builders/grid_builder.h"
 #include "builders/kdtree_builder.h"
 #include "cutrace/accel/brute_force.h"
+#include "cutrace/accel/structures.h"
 #include "cutrace/builders/builder.h"
 #include "cutrace/builders/lbvh.h"
 #include "cutrace/core/error.h"
@@ -53,24 +54,12 @@ RebaseFrame make_rebase_frame(const std::vector<PackedPrim>& prims) {
   return RebaseFrame::around(box);
 }
 
-const char* to_string(AccelKind k) {
-  switch (k) {
-    case AccelKind::Grid: return "grid";
-    case AccelKind::HGrid: return "hgrid";
-    case AccelKind::Bvh: return "bvh";
-    case AccelKind::BvhStackless: return "bvh-stackless";
-    case AccelKind::KdTree: return "kdtree";
-    case AccelKind::Cwbvh: return "cwbvh";
-    case AccelKind::Brute: break;
-  }
-  return "brute";
-}
+const char* to_string(AccelKind k) { return structure_info(k).name; }
 
 AccelKind parse_accel(const std::string& s) {
-  for (AccelKind k : {AccelKind::Brute, AccelKind::Grid, AccelKind::HGrid, AccelKind::Bvh, AccelKind::BvhStackless,
-                      AccelKind::KdTree, AccelKind::Cwbvh})
-    if (s == to_string(k)) return k;
-  throw Error("unknown acceleration structure '" + s + "' (choose brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh)");
+  for (const StructureInfo& row : kStructureTable)
+    if (s == row.name) return row.kind;
+  throw Error("unknown acceleration structure '" + s + "' (choose " + structure_names() + ")");
 }
 
 BuiltAccel build_accel(AccelKind kind, std::vector<PackedPrim> prims, const BuildOptions& opt) {

@@ -14,20 +14,10 @@
 #include "cutrace/core/file_io.h"
 #include "cutrace/render/image.h"
 
-// The codecs are private to this translation unit: static functions, no stdio (files are read and
-// written here), PNG only from stb_image.
-#define STB_IMAGE_WRITE_STATIC
-#define STBI_WRITE_NO_STDIO
-#define STB_IMAGE_WRITE_IMPLEMENTATION
+// The codecs, configured (no stdio: files are read and written here; PNG only from stb_image) and
+// implemented in src/third_party/implementations.cpp.
 #include <stb/stb_image_write.h>
-
-#define STB_IMAGE_STATIC
-#define STBI_NO_STDIO
-#define STBI_ONLY_PNG
-#define STB_IMAGE_IMPLEMENTATION
 #include <stb/stb_image.h>
-
-#define TINYEXR_IMPLEMENTATION
 #include <tinyexr.h>
 
 namespace cutrace {

@@ -4,7 +4,7 @@
 
 #include "cutrace/trace/dispatch.h"
 #include "render/render_setup.h"
-#include "core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/cuda_util.h"
 
 namespace cutrace {
 namespace {

@@ -1,11 +1,7 @@
 // glTF 2.0 loader (.gltf and .glb) on top of tinygltf: tinygltf parses the file and its buffers;
 // this file walks the node tree, applies the node transforms and gathers triangle primitives.
 // External files are read only from inside the folder of the glTF file.
-#define TINYGLTF_IMPLEMENTATION
-#define TINYGLTF_NO_STB_IMAGE
-#define TINYGLTF_NO_STB_IMAGE_WRITE
-#define TINYGLTF_NO_EXTERNAL_IMAGE
-#include <tiny_gltf.h>
+#include <tiny_gltf.h>  // configured and implemented in src/third_party/implementations.cpp
 
 #include <algorithm>
 #include <filesystem>

@@ -1,6 +1,5 @@
 // The build without a CUDA compiler: CUDA requests fail with a clear error (never a CPU fallback).
 #include "cutrace/core/error.h"
-#include "render/render_setup.h"
 #include "trace/backend.h"
 
 #if !CUTRACE_HAS_CUDA
@@ -17,9 +16,6 @@ std::unique_ptr<Backend> make_cuda_backend(BuiltAccel, const TraceOptions&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
 std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPrim>, const TraceOptions&) {
-  throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
-}
-Image render_cuda(const ShadingData&, const CameraFrame&, const RenderOptions&, RenderStats&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
 

@@ -5,6 +5,7 @@
 #include <fstream>
 #include <thread>
 
+#include "cutrace/accel/structures.h"
 #include "cutrace/core/error.h"
 #include "trace/backend.h"
 
@@ -75,8 +76,9 @@ TraceKernel parse_trace_kernel(const std::string& s) {
 }
 
 void check_trace_options(const TraceOptions& opt) {
-  if (opt.kernel == TraceKernel::Wavefront && opt.accel != AccelKind::Bvh)
-    throw Error(std::string("the wavefront kernels exist for --accel bvh only, not '") + to_string(opt.accel) + "'");
+  if (opt.kernel == TraceKernel::Wavefront && !structure_info(opt.accel).wavefront)
+    throw Error("the wavefront kernels exist for --accel " + structure_names(", ", &StructureInfo::wavefront) + " only, not '" +
+                to_string(opt.accel) + "'");
   if (opt.kernel != TraceKernel::Megakernel && opt.accel == AccelKind::Brute)
     throw Error("brute force has its own thread mappings (--variant); --kernel applies to the structures");
   if (opt.accel != AccelKind::Brute && opt.triangle != TriangleAlgo::Watertight)

@@ -6,12 +6,16 @@
 # a library of their own; the rest of the project is not needed by the harnesses.
 set(CUTRACE_FUZZ_FLAGS -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -g -O1 -UNDEBUG)
 
-file(GLOB CUTRACE_FUZZ_SCENE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/scene/*.cpp)
-add_library(cutrace_fuzz_scene STATIC ${CUTRACE_FUZZ_SCENE_SOURCES})
+# the scene layer's sources (src/CMakeLists.txt) and the third-party implementations (tinygltf), so
+# the dependency's own reads are instrumented too, with the same configuration macros
+get_target_property(CUTRACE_FUZZ_SCENE_SOURCES cutrace_scene SOURCES)
+list(TRANSFORM CUTRACE_FUZZ_SCENE_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/src/)
+get_target_property(CUTRACE_THIRD_PARTY_DEFINITIONS cutrace_third_party INTERFACE_COMPILE_DEFINITIONS)
+add_library(cutrace_fuzz_scene STATIC ${CUTRACE_FUZZ_SCENE_SOURCES} ${PROJECT_SOURCE_DIR}/src/third_party/implementations.cpp)
 target_include_directories(cutrace_fuzz_scene PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${PROJECT_SOURCE_DIR}/src)
-target_compile_definitions(cutrace_fuzz_scene PUBLIC CUTRACE_HAS_CUDA=0)
+target_compile_definitions(cutrace_fuzz_scene PUBLIC CUTRACE_HAS_CUDA=0 PRIVATE ${CUTRACE_THIRD_PARTY_DEFINITIONS})
 target_compile_options(cutrace_fuzz_scene PUBLIC ${CUTRACE_FUZZ_FLAGS} PRIVATE ${CUTRACE_WARNINGS})
-target_link_libraries(cutrace_fuzz_scene PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(cutrace_fuzz_scene PRIVATE nlohmann_json::nlohmann_json ZLIB::ZLIB)
 
 set(CUTRACE_FUZZERS)
 foreach(loader obj ply gltf scene_json)

@@ -3,6 +3,7 @@
 // structure agrees with its CPU traversal. Renders with each structure match the brute-force render.
 #include <gtest/gtest.h>
 
+#include "cutrace/accel/structures.h"
 #include "cutrace/core/error.h"
 #include "cutrace/render/renderer.h"
 #include "cutrace/scene/loaders.h"
@@ -15,9 +16,6 @@ using namespace cutrace;
 
 namespace {
 
-const AccelKind kStructures[] = {AccelKind::Grid, AccelKind::HGrid, AccelKind::Bvh, AccelKind::BvhStackless, AccelKind::KdTree,
-                                 AccelKind::Cwbvh};
-
 bool gpu_usable() { return cuda_available(); }
 
 Scene load_case(const std::string& name) {
@@ -25,83 +23,51 @@ Scene load_case(const std::string& name) {
   return load_scene(test::scene_path(name));
 }
 
-class GpuAccelOracle : public ::testing::TestWithParam<std::string> {};
+class GpuAccelOracle : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override {
+    if (!gpu_usable()) GTEST_SKIP() << "no CUDA device";
+    CUTRACE_REQUIRE_SCENE_IF_SHARED(GetParam());
+  }
+};
+
+TraceOptions cuda_options(AccelKind accel, TraceKernel kernel = TraceKernel::Megakernel) {
+  TraceOptions opt;
+  opt.device = DeviceKind::Cuda;
+  opt.accel = accel;
+  opt.kernel = kernel;
+  return opt;
+}
 
 }  // namespace
 
 TEST_P(GpuAccelOracle, MatchesBruteForce) {
-  if (!gpu_usable()) GTEST_SKIP() << "no CUDA device";
   const Scene s = load_case(GetParam());
   const auto rays = test::oracle_rays(s, 100000, 0xBEEF);
-  TraceOptions bopt;
-  bopt.device = DeviceKind::Cuda;
-  Tracer brute(s, bopt);
-  std::vector<Hit> ref(rays.size());
-  std::vector<uint8_t> ref_occ(rays.size());
-  brute.closest_hit(rays.data(), rays.size(), ref.data());
-  brute.any_hit(rays.data(), rays.size(), ref_occ.data());
-  for (AccelKind kind : kStructures) {
-    TraceOptions opt;
-    opt.accel = kind;
-    opt.device = DeviceKind::Cuda;
-    Tracer gpu(s, opt);
-    std::vector<Hit> hits(rays.size(), Hit{-1.f, 123u, 0.f, 0.f});
-    std::vector<uint8_t> occ(rays.size(), 9);
-    gpu.closest_hit(rays.data(), rays.size(), hits.data());
-    gpu.any_hit(rays.data(), rays.size(), occ.data());
-    opt.device = DeviceKind::Cpu;
-    Tracer cpu(s, opt);
-    std::vector<Hit> cpu_hits(rays.size());
-    cpu.closest_hit(rays.data(), rays.size(), cpu_hits.data());
-    size_t bad = 0, bad_occ = 0, bad_cpu = 0;
-    for (size_t i = 0; i < rays.size(); ++i) {
-      bad += !test::same_closest_hit(hits[i], ref[i]);
-      bad_occ += occ[i] != ref_occ[i];
-      bad_cpu += !test::same_closest_hit(hits[i], cpu_hits[i]);
-    }
-    EXPECT_EQ(bad, 0u) << to_string(kind) << " on " << GetParam();
-    EXPECT_EQ(bad_occ, 0u) << to_string(kind) << " any-hit on " << GetParam();
-    EXPECT_EQ(bad_cpu, 0u) << to_string(kind) << " GPU vs CPU on " << GetParam();
+  const test::Answers ref = test::brute_force_reference(s, rays, DeviceKind::Cuda);
+  for (AccelKind kind : structure_kinds(/*with_brute=*/false)) {
+    Tracer gpu(s, cuda_options(kind));
+    const test::Answers got = test::answers(gpu, rays);
+    TraceOptions cpu_opt = cuda_options(kind);
+    cpu_opt.device = DeviceKind::Cpu;
+    Tracer cpu(s, cpu_opt);
+    EXPECT_TRUE(test::matches(got, ref, rays)) << to_string(kind) << " on " << GetParam();
+    EXPECT_TRUE(test::matches(got.hits, test::closest(cpu, rays), rays)) << to_string(kind) << " GPU vs CPU on " << GetParam();
   }
 }
 
 TEST_P(GpuAccelOracle, KernelOrganisationsMatchBruteForce) {
-  if (!gpu_usable()) GTEST_SKIP() << "no CUDA device";
   const Scene s = load_case(GetParam());
   const auto rays = test::oracle_rays(s, 100000, 0xFEED);
-  TraceOptions bopt;
-  bopt.device = DeviceKind::Cuda;
-  Tracer brute(s, bopt);
-  std::vector<Hit> ref(rays.size());
-  std::vector<uint8_t> ref_occ(rays.size());
-  brute.closest_hit(rays.data(), rays.size(), ref.data());
-  brute.any_hit(rays.data(), rays.size(), ref_occ.data());
-  struct Config {
-    AccelKind accel;
-    TraceKernel kernel;
-  };
-  const Config configs[] = {{AccelKind::Bvh, TraceKernel::Persistent}, {AccelKind::Cwbvh, TraceKernel::Persistent},
-                            {AccelKind::KdTree, TraceKernel::Persistent}, {AccelKind::Bvh, TraceKernel::Wavefront}};
-  for (const Config& c : configs) {
-    TraceOptions opt;
-    opt.accel = c.accel;
-    opt.kernel = c.kernel;
-    opt.device = DeviceKind::Cuda;
-    Tracer gpu(s, opt);
-    for (int round = 0; round < 2; ++round) {  // the second query reuses the backend's buffers
-      std::vector<Hit> hits(rays.size(), Hit{-1.f, 123u, 0.f, 0.f});
-      std::vector<uint8_t> occ(rays.size(), 9);
-      gpu.closest_hit(rays.data(), rays.size(), hits.data());
-      gpu.any_hit(rays.data(), rays.size(), occ.data());
-      size_t bad = 0, bad_occ = 0;
-      for (size_t i = 0; i < rays.size(); ++i) {
-        bad += !test::same_closest_hit(hits[i], ref[i]);
-        bad_occ += occ[i] != ref_occ[i];
-      }
-      EXPECT_EQ(bad, 0u) << to_string(c.accel) << " " << to_string(c.kernel) << " on " << GetParam();
-      EXPECT_EQ(bad_occ, 0u) << to_string(c.accel) << " " << to_string(c.kernel) << " any-hit on " << GetParam();
+  const test::Answers ref = test::brute_force_reference(s, rays, DeviceKind::Cuda);
+  for (const StructureInfo& row : kStructureTable)
+    for (TraceKernel kernel : {TraceKernel::Persistent, TraceKernel::Wavefront}) {
+      if (!(kernel == TraceKernel::Persistent ? row.persistent : row.wavefront)) continue;
+      Tracer gpu(s, cuda_options(row.kind, kernel));
+      for (int round = 0; round < 2; ++round)  // the second query reuses the backend's buffers
+        EXPECT_TRUE(test::matches(test::answers(gpu, rays), ref, rays))
+            << row.name << " " << to_string(kernel) << " on " << GetParam() << ", query " << round;
     }
-  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Scenes, GpuAccelOracle,
@@ -115,6 +81,7 @@ INSTANTIATE_TEST_SUITE_P(Scenes, GpuAccelOracle,
 
 TEST(GpuAccel, ConferenceRenderIsTheSameWithEveryStructure) {
   if (!gpu_usable()) GTEST_SKIP() << "no CUDA device";
+  CUTRACE_REQUIRE_SCENE("conference.ply");
   const Scene s = load_scene(test::scene_path("conference.ply"));
   RenderOptions opt;
   opt.width = 320;
@@ -128,7 +95,7 @@ TEST(GpuAccel, ConferenceRenderIsTheSameWithEveryStructure) {
   opt.lights = {{Vec3f(300, 600, -200), Vec3f(2e5f)}};
   opt.trace.accel = AccelKind::Brute;
   const Image ref = render(s, opt);
-  for (AccelKind kind : kStructures) {
+  for (AccelKind kind : structure_kinds(/*with_brute=*/false)) {
     opt.trace.accel = kind;
     const Image img = render(s, opt);
     size_t diff = 0;
@@ -140,6 +107,7 @@ TEST(GpuAccel, ConferenceRenderIsTheSameWithEveryStructure) {
 
 TEST(GpuAccel, TraversalStatisticsCountCycles) {
   if (!gpu_usable()) GTEST_SKIP() << "no CUDA device";
+  CUTRACE_REQUIRE_SCENE("teapot.ply");
   const Scene s = load_scene(test::scene_path("teapot.ply"));
   const auto rays = test::oracle_rays(s, 20000, 3);
   TraceOptions opt;

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <vector>
 
+#include "cutrace/accel/structures.h"
 #include "cutrace/core/error.h"
 #include "cutrace/core/rng.h"
 #include "cutrace/render/renderer.h"
@@ -15,7 +16,7 @@
 #include "test_util.h"
 
 #if CUTRACE_HAS_CUDA
-#include "core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/cuda_util.h"
 #endif
 
 using namespace cutrace;
@@ -101,6 +102,7 @@ TEST(Gpu, BruteForceMatchesCpuOnRandomRays) {
 
 TEST(Gpu, BruteForceMatchesCpuOnTeapot) {
   REQUIRE_GPU();
+  CUTRACE_REQUIRE_SCENE("teapot.ply");
   const Scene s = load_scene(test::scene_path("teapot.ply"));
   compare_backends(s, rays_into(s, 20000, 5), TriangleAlgo::Watertight);
 }
@@ -186,12 +188,11 @@ TEST(Gpu, ThousandBuildDestroyCyclesLeaveDeviceMemoryWhereItStarted) {
   const auto rays = rays_into(s, 2048, 21);
   std::vector<Hit> hits(rays.size());
   std::vector<uint8_t> occ(rays.size());
-  const AccelKind kinds[] = {AccelKind::Brute, AccelKind::Grid, AccelKind::HGrid, AccelKind::Bvh, AccelKind::BvhStackless,
-                             AccelKind::KdTree, AccelKind::Cwbvh};
+  const std::vector<AccelKind> kinds = structure_kinds();
   auto cycle = [&](int i) {
     TraceOptions opt;
     opt.device = DeviceKind::Cuda;
-    opt.accel = kinds[i % 7];
+    opt.accel = kinds[i % kinds.size()];
     if (opt.accel == AccelKind::Bvh) opt.kernel = TraceKernel(i % 3);  // megakernel, persistent, wavefront
     Tracer gpu(s, opt);
     gpu.closest_hit(rays.data(), rays.size(), hits.data());

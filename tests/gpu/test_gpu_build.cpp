@@ -1,4 +1,4 @@
-// GPU BVH builds (build/cuda/gpu_bvh_builder.cu): the LBVH and PLOC trees built on the GPU are
+// GPU BVH builds (builders/cuda/gpu_bvh_builder.cu): the LBVH and PLOC trees built on the GPU are
 // the host builds of the same algorithm byte for byte (nodes, primitive order, and the wide BVH
 // collapsed from them); Tracers that build on the GPU return what brute force returns; the Dragon
 // build time is printed (not asserted). Every test skips without a CUDA device.
@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstring>
 
+#include "cutrace/accel/structures.h"
 #include "cutrace/builders/builder.h"
 #include "cutrace/core/error.h"
 #include "cutrace/scene/loaders.h"
@@ -65,9 +66,10 @@ class GpuBuildScene : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(GpuBuildScene, GpuTreeIsTheHostTreeByteForByte) {
   if (!gpu_usable()) GTEST_SKIP() << "no CUDA device";
+  CUTRACE_REQUIRE_SCENE_IF_SHARED(GetParam());
   const Scene s = load_case(GetParam());
   const auto prims = s.packed_primitives();
-  for (AccelKind kind : {AccelKind::Bvh, AccelKind::Cwbvh})
+  for (AccelKind kind : {AccelKind::Bvh, AccelKind::Cwbvh})  // the node layouts the GPU builds (bvh-stackless = bvh's)
     for (BvhBuilder b : kLinear) {
       SCOPED_TRACE(std::string(to_string(kind)) + "/" + to_string(b) + " on " + GetParam());
       BuildOptions opt;
@@ -107,35 +109,22 @@ INSTANTIATE_TEST_SUITE_P(Scenes, GpuBuildScene,
 TEST(GpuBuild, TracersBuiltOnTheGpuMatchBruteForce) {
   if (!gpu_usable()) GTEST_SKIP() << "no CUDA device";
   for (const char* name : {"conference.ply", "dragon.ply", "sponza.ply"}) {
+    CUTRACE_REQUIRE_SCENE(name);
     const Scene s = load_scene(test::scene_path(name));
     const auto rays = test::oracle_rays(s, 100000, 0xB1D);
-    TraceOptions bopt;
-    bopt.device = DeviceKind::Cuda;
-    Tracer brute(s, bopt);
-    std::vector<Hit> ref(rays.size());
-    std::vector<uint8_t> ref_occ(rays.size());
-    brute.closest_hit(rays.data(), rays.size(), ref.data());
-    brute.any_hit(rays.data(), rays.size(), ref_occ.data());
-    for (AccelKind kind : {AccelKind::Bvh, AccelKind::BvhStackless, AccelKind::Cwbvh})
+    const test::Answers ref = test::brute_force_reference(s, rays, DeviceKind::Cuda);
+    for (const StructureInfo& row : kStructureTable) {
+      if (!row.binary_bvh) continue;
       for (BvhBuilder b : kLinear) {
         TraceOptions opt;
         opt.device = DeviceKind::Cuda;
-        opt.accel = kind;
+        opt.accel = row.kind;
         opt.build.bvh_builder = b;
         Tracer gpu(s, opt);
         EXPECT_NE(gpu.build_stats().details.find("GPU"), std::string::npos) << gpu.build_stats().details;
-        std::vector<Hit> hits(rays.size());
-        std::vector<uint8_t> occ(rays.size());
-        gpu.closest_hit(rays.data(), rays.size(), hits.data());
-        gpu.any_hit(rays.data(), rays.size(), occ.data());
-        size_t bad = 0, bad_occ = 0;
-        for (size_t i = 0; i < rays.size(); ++i) {
-          bad += !test::same_closest_hit(hits[i], ref[i]);
-          bad_occ += occ[i] != ref_occ[i];
-        }
-        EXPECT_EQ(bad, 0u) << to_string(kind) << "/" << to_string(b) << " on " << name;
-        EXPECT_EQ(bad_occ, 0u) << to_string(kind) << "/" << to_string(b) << " any-hit on " << name;
+        EXPECT_TRUE(test::matches(test::answers(gpu, rays), ref, rays)) << row.name << "/" << to_string(b) << " on " << name;
       }
+    }
   }
 }
 
@@ -143,6 +132,7 @@ TEST(GpuBuild, TracersBuiltOnTheGpuMatchBruteForce) {
 // asserted (timings depend on the card and its clocks).
 TEST(GpuBuild, DragonBuildTime) {
   if (!gpu_usable()) GTEST_SKIP() << "no CUDA device";
+  CUTRACE_REQUIRE_SCENE("dragon.ply");
   const Scene s = load_scene(test::scene_path("dragon.ply"));
   const auto prims = s.packed_primitives();
   const auto t0 = std::chrono::steady_clock::now();
@@ -173,6 +163,7 @@ TEST(GpuBuild, DragonBuildTime) {
 
 TEST(GpuBuild, SahIsAHostBuild) {
   if (!gpu_usable()) GTEST_SKIP() << "no CUDA device";
+  CUTRACE_REQUIRE_SCENE("teapot.ply");
   const Scene s = load_scene(test::scene_path("teapot.ply"));
   BuildOptions opt;
   EXPECT_THROW(cuda::build_accel_on_device(AccelKind::Bvh, s.packed_primitives(), opt), Error);

@@ -9,7 +9,7 @@ import pytest
 import cutrace
 
 REPO = Path(__file__).resolve().parents[2]
-ACCELS = ["brute", "grid", "hgrid", "bvh", "bvh-stackless", "kdtree", "cwbvh"]
+ACCELS = [s["name"] for s in cutrace.structures()]  # the engine's table (accel/structures.h)
 INVALID = 0xFFFFFFFF
 
 

@@ -37,3 +37,13 @@ def test_stubs_match_the_module():
         stubbed |= {n.target.id for n in classes[cls].body if isinstance(n, ast.AnnAssign)}
         actual = {n for n in dir(getattr(_cutrace, cls)) if not n.startswith("__")}
         assert actual <= stubbed, f"{cls}: missing from the stubs: {actual - stubbed}"
+
+
+def test_structures_come_from_the_engines_table():
+    rows = {s["name"]: s for s in cutrace.structures()}
+    assert list(rows)[0] == "brute"
+    assert {n for n, s in rows.items() if s["binary_bvh"]} == {"bvh", "bvh-stackless", "cwbvh"}
+    assert rows["bvh"]["kernels"] == ["megakernel", "persistent", "wavefront"]
+    assert rows["brute"]["kernels"] == ["megakernel"]
+    for name in rows:  # every name is an accel the scene accepts
+        cutrace.RaycastingScene(device="cpu", accel=name)

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <set>
 
+#include "cutrace/accel/structures.h"
 #include "cutrace/core/error.h"
 #include "cutrace/render/renderer.h"
 #include "cutrace/scene/loaders.h"
@@ -26,18 +27,21 @@ struct Structure {
   BvhBuilder builder = BvhBuilder::Sah;
   TraceKernel kernel = TraceKernel::Megakernel;
 };
-const Structure kStructures[] = {{AccelKind::Grid},
-                                 {AccelKind::HGrid},
-                                 {AccelKind::Bvh},
-                                 {AccelKind::BvhStackless},
-                                 {AccelKind::KdTree},
-                                 {AccelKind::Cwbvh},
-                                 {AccelKind::Bvh, BvhBuilder::Lbvh},
-                                 {AccelKind::Bvh, BvhBuilder::Ploc},
-                                 {AccelKind::BvhStackless, BvhBuilder::Ploc},
-                                 {AccelKind::Cwbvh, BvhBuilder::Ploc},
-                                 {AccelKind::Bvh, BvhBuilder::Sah, TraceKernel::Persistent},
-                                 {AccelKind::Bvh, BvhBuilder::Sah, TraceKernel::Wavefront}};
+/// From the structure table (accel/structures.h): every structure as a megakernel with the SAH
+/// build, the other kernel organisations it runs with, and the binary BVH layouts with the linear builders.
+std::vector<Structure> oracle_structures() {
+  std::vector<Structure> out;
+  for (const StructureInfo& row : kStructureTable) {
+    if (row.kind == AccelKind::Brute) continue;  // the reference
+    out.push_back({row.kind});
+    if (row.persistent) out.push_back({row.kind, BvhBuilder::Sah, TraceKernel::Persistent});
+    if (row.wavefront) out.push_back({row.kind, BvhBuilder::Sah, TraceKernel::Wavefront});
+    if (row.binary_bvh)
+      for (BvhBuilder b : {BvhBuilder::Lbvh, BvhBuilder::Ploc}) out.push_back({row.kind, b});
+  }
+  return out;
+}
+const std::vector<Structure> kStructures = oracle_structures();
 
 std::string name_of(const Structure& s) {
   std::string n = to_string(s.kind);
@@ -93,6 +97,7 @@ Scene synthetic(const std::string& name) {
     }
     return s;
   }
+  if (name.rfind("data:", 0) == 0) return load_scene(test::data_path(name.substr(5)));  // tests/data
   return load_scene(test::scene_path(name));
 }
 
@@ -101,7 +106,12 @@ struct OracleCase {
   size_t rays;
 };
 
-class AccelOracle : public ::testing::TestWithParam<OracleCase> {};
+class AccelOracle : public ::testing::TestWithParam<OracleCase> {
+ protected:
+  void SetUp() override {
+    CUTRACE_REQUIRE_SCENE_IF_SHARED(GetParam().scene);
+  }
+};
 
 }  // namespace
 
@@ -109,35 +119,15 @@ TEST_P(AccelOracle, EveryStructureMatchesBruteForce) {
   const OracleCase c = GetParam();
   const Scene s = synthetic(c.scene);
   const auto rays = test::oracle_rays(s, c.rays, 0xC0FFEE);
-  Tracer brute(s, TraceOptions{});
-  std::vector<Hit> ref(rays.size());
-  std::vector<uint8_t> ref_occ(rays.size());
-  brute.closest_hit(rays.data(), rays.size(), ref.data());
-  brute.any_hit(rays.data(), rays.size(), ref_occ.data());
+  const test::Answers ref = test::brute_force_reference(s, rays);
   size_t ref_hits = 0;
-  for (const Hit& h : ref) ref_hits += h.valid();
+  for (const Hit& h : ref.hits) ref_hits += h.valid();
   if (c.scene != "one-point") {  // degenerate triangles never hit
     EXPECT_GT(ref_hits, 0u);
   }
   for (const Structure& st : kStructures) {
-    const std::string kind = name_of(st);
     Tracer tracer(s, options_of(st));
-    std::vector<Hit> hits(rays.size());
-    std::vector<uint8_t> occ(rays.size());
-    tracer.closest_hit(rays.data(), rays.size(), hits.data());
-    tracer.any_hit(rays.data(), rays.size(), occ.data());
-    size_t bad = 0, bad_occ = 0;
-    for (size_t i = 0; i < rays.size(); ++i) {
-      if (!test::same_closest_hit(hits[i], ref[i])) {
-        if (bad < 3)
-          ADD_FAILURE() << kind << " on " << c.scene << ", ray " << i << ": prim " << hits[i].prim << " t "
-                        << hits[i].t << " vs brute prim " << ref[i].prim << " t " << ref[i].t;
-        ++bad;
-      }
-      bad_occ += occ[i] != ref_occ[i];
-    }
-    EXPECT_EQ(bad, 0u) << kind << " on " << c.scene;
-    EXPECT_EQ(bad_occ, 0u) << kind << " any-hit on " << c.scene;
+    EXPECT_TRUE(test::matches(test::answers(tracer, rays), ref, rays)) << name_of(st) << " on " << c.scene;
   }
 }
 
@@ -166,7 +156,8 @@ INSTANTIATE_TEST_SUITE_P(
                       OracleCase{"teapot/teapot.obj", 3000}, OracleCase{"bunny/bun_zipper.ply", 3000},
                       OracleCase{"conference.ply", 3000}, OracleCase{"sponza.ply", 3000}, OracleCase{"sphere-far", 10000},
                       OracleCase{"teapot-in-stadium", 10000}, OracleCase{"coplanar-sheets", 10000}, OracleCase{"one-point", 2000},
-                      OracleCase{"one-triangle", 2000}, OracleCase{"spheres-and-torus", 10000}),
+                      OracleCase{"one-triangle", 2000}, OracleCase{"spheres-and-torus", 10000},
+                      OracleCase{"data:meshes/knot.ply", 10000}, OracleCase{"data:meshes/stairs.obj", 10000}),
     [](const ::testing::TestParamInfo<OracleCase>& info) {
       std::string n = info.param.scene;
       for (char& ch : n)
@@ -197,9 +188,10 @@ TEST(AccelOracle, TriangleTestOtherThanWatertightIsRejectedForStructures) {
 }
 
 TEST(AccelOracle, ParsesEveryName) {
-  for (AccelKind k : {AccelKind::Brute, AccelKind::Grid, AccelKind::HGrid, AccelKind::Bvh, AccelKind::BvhStackless, AccelKind::KdTree,
-                     AccelKind::Cwbvh})
-    EXPECT_EQ(parse_accel(to_string(k)), k);
+  for (const StructureInfo& row : kStructureTable) {
+    EXPECT_EQ(parse_accel(row.name), row.kind);
+    EXPECT_STREQ(to_string(row.kind), row.name);
+  }
   EXPECT_THROW(parse_accel("octree"), Error);
   for (BvhBuilder b : {BvhBuilder::Sah, BvhBuilder::Lbvh, BvhBuilder::Ploc}) EXPECT_EQ(parse_bvh_builder(to_string(b)), b);
   EXPECT_THROW(parse_bvh_builder("median"), Error);
@@ -219,6 +211,7 @@ struct RecordingLeaf {
 }  // namespace
 
 TEST(BvhTraversal, StacklessAndStackVisitTheSameLeaves) {
+  CUTRACE_REQUIRE_SCENE("bunny.ply");
   const Scene s = load_scene(test::scene_path("bunny.ply"));
   const BuiltAccel built = build_accel(AccelKind::Bvh, s.packed_primitives());
   const BvhView view = built.view_as<BvhView>(built.blob.data());
@@ -238,6 +231,7 @@ TEST(BvhTraversal, StacklessAndStackVisitTheSameLeaves) {
 }
 
 TEST(BvhBuild, StatisticsAndDepthLimit) {
+  CUTRACE_REQUIRE_SCENE("teapot.ply");
   const Scene s = load_scene(test::scene_path("teapot.ply"));
   const BuiltAccel built = build_accel(AccelKind::Bvh, s.packed_primitives());
   EXPECT_EQ(built.stats.prim_refs, s.num_primitives());
@@ -261,6 +255,7 @@ TEST(BvhBuild, StatisticsAndDepthLimit) {
 }
 
 TEST(TraversalStats, CountNodesAndPrimitives) {
+  CUTRACE_REQUIRE_SCENE("teapot.ply");
   const Scene s = load_scene(test::scene_path("teapot.ply"));
   const auto rays = test::oracle_rays(s, 2000, 5);
   TraceOptions opt;
@@ -284,6 +279,7 @@ TEST(TraversalStats, CountNodesAndPrimitives) {
 }
 
 TEST(AccelOracle, ConferenceRenderIsIdenticalWithEveryStructure) {
+  CUTRACE_REQUIRE_SCENE("conference.ply");
   const Scene s = load_scene(test::scene_path("conference.ply"));
   RenderOptions opt;
   opt.width = 48;

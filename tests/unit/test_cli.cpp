@@ -12,6 +12,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cutrace/accel/structures.h"
 #include "cutrace/core/rng.h"
 #include "cutrace/scene/camera.h"
 #include "cutrace/scene/loaders.h"
@@ -158,6 +159,7 @@ TEST(Cli, InfoReportsStructureStatistics) {
 }
 
 TEST(Cli, BvhBuildersInInfoRenderAndBench) {
+  CUTRACE_REQUIRE_SCENE("views.json");
   const CliRun r = run_cli("info demo --accel bvh,cwbvh --builder sah,lbvh,ploc");
   EXPECT_EQ(r.code, 0) << r.output;
   for (const char* name : {"bvh/sah", "bvh/lbvh", "bvh/ploc", "cwbvh/ploc", "PLOC (radius 16"})
@@ -186,7 +188,8 @@ TEST(Cli, BvhBuildersInInfoRenderAndBench) {
 
 TEST(Cli, RendersWithEveryStructure) {
   const fs::path d = temp_dir("accel");
-  for (const char* a : {"brute", "grid", "hgrid", "bvh", "bvh-stackless", "kdtree", "cwbvh"}) {
+  for (const cutrace::StructureInfo& row : cutrace::kStructureTable) {
+    const std::string a = row.name;
     const CliRun r = run_cli("render demo -o " + (d / "x.png").string() + " --width 16 --height 12 --device cpu -q --accel " + a);
     EXPECT_EQ(r.code, 0) << a << "\n" << r.output;
   }
@@ -198,6 +201,7 @@ TEST(Cli, RendersWithEveryStructure) {
 
 // A tiny benchmark run keeps the harness from rotting: teapot, 64×64, CPU, every ray kind.
 TEST(Cli, BenchTinyRunWritesValidatedRecords) {
+  CUTRACE_REQUIRE_SCENE("views.json");
   const fs::path d = temp_dir("bench");
   const fs::path out = d / "r.jsonl";
   const CliRun r = run_cli("bench --scenes-dir " + cutrace::test::scenes_dir() +
@@ -220,6 +224,7 @@ TEST(Cli, BenchTinyRunWritesValidatedRecords) {
 // The kernel-organisation and builder axes: every (structure, builder, organisation) gets its own
 // validated record; wavefront is skipped, with a message, for structures other than bvh.
 TEST(Cli, BenchKernelAndBuilderAxes) {
+  CUTRACE_REQUIRE_SCENE("views.json");
   const fs::path d = temp_dir("bench_axes");
   const fs::path out = d / "r.jsonl";
   const CliRun r = run_cli("bench --scenes-dir " + cutrace::test::scenes_dir() +
@@ -287,6 +292,7 @@ cutrace::Camera teapot_camera() {
 
 // `cutrace trace` returns exactly what the library's Tracer returns for the same rays and structure.
 TEST(Cli, TraceMatchesTheTracer) {
+  CUTRACE_REQUIRE_SCENE("teapot.ply");
   using namespace cutrace;
   const fs::path d = temp_dir("trace");
   const std::string scene_file = test::scene_path("teapot.ply");
@@ -396,6 +402,7 @@ TEST(Cli, TraceFailureLeavesNothingHalfWritten) {
 // bench --save-rays: the rays it measured (primary rays per the camera convention), each
 // structure's answers, their digests in the records, and `cutrace trace` reproducing the answers.
 TEST(Cli, BenchSavesTheRaysItMeasured) {
+  CUTRACE_REQUIRE_SCENE("views.json");
   using namespace cutrace;
   const fs::path d = temp_dir("bench_rays");
   const fs::path dir = d / "rays";

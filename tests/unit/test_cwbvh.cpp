@@ -138,6 +138,7 @@ TEST(CwbvhLayout, NodeIsEightyBytesAndPlanesAreExact) {
 }
 
 TEST_P(CwbvhScene, QuantizationIsConservativeAndLayoutIsWellFormed) {
+  CUTRACE_REQUIRE_SCENE_IF_SHARED(GetParam());
   const Scene s = scene_named(GetParam());
   const BuiltAccel built = build_accel(AccelKind::Cwbvh, s.packed_primitives());
   ASSERT_EQ(built.prims.size(), s.num_primitives());
@@ -164,6 +165,7 @@ TEST_P(CwbvhScene, QuantizationIsConservativeAndLayoutIsWellFormed) {
 }
 
 TEST_P(CwbvhScene, MatchesBruteForceWithEveryLeafSize) {
+  CUTRACE_REQUIRE_SCENE_IF_SHARED(GetParam());
   const Scene s = scene_named(GetParam());
   const auto rays = test::oracle_rays(s, 4000, 0xC3B);
   Tracer brute(s, TraceOptions{});
@@ -301,6 +303,8 @@ TEST(CwbvhNonFinite, OnlyNonFiniteTrianglesBuildAnEmptyTreeThatKeepsThem) {
 }
 
 TEST(CwbvhTraversal, VisitsFewerNodesThanTheBinaryBvh) {
+  CUTRACE_REQUIRE_SCENE("bunny.ply");
+  CUTRACE_REQUIRE_SCENE("bunny.ply");
   const Scene s = load_scene(test::scene_path("bunny.ply"));
   const auto rays = test::oracle_rays(s, 3000, 11);
   auto nodes_visited = [&](AccelKind kind) {
@@ -356,6 +360,7 @@ TEST(CwbvhOracle, SurfaceSpawnedSecondaryRaysMatchBruteForceForEveryStructure) {
   const AccelKind kinds[] = {AccelKind::Grid, AccelKind::HGrid, AccelKind::Bvh,
                              AccelKind::BvhStackless, AccelKind::KdTree, AccelKind::Cwbvh};
   for (const SurfaceView& view : views) {
+    CUTRACE_REQUIRE_SCENE(view.mesh);
     const Scene s = load_scene(test::scene_path(view.mesh));
     const uint32_t w = 192, h = 108;
     const CameraFrame frame = make_camera_frame(view.cam, w, h);

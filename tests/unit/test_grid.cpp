@@ -174,6 +174,7 @@ class GridOracle : public ::testing::TestWithParam<GridCase> {};
 
 TEST_P(GridOracle, MatchesBruteForce) {
   const GridCase gc = GetParam();
+  CUTRACE_REQUIRE_SCENE_IF_SHARED(gc.scene);
   const Scene s = scene_named(gc.scene);
   // random and adversarial rays, plus rays along the cells of both grids
   std::vector<Ray> rays = test::oracle_rays(s, gc.oracle_rays, 0x6D1D);
@@ -341,6 +342,7 @@ TEST(Grid, HierarchicalGridSolvesTeapotInStadium) {
 }
 
 TEST(GridBuild, StatisticsAndLayout) {
+  CUTRACE_REQUIRE_SCENE("teapot.ply");
   const Scene s = load_scene(test::scene_path("teapot.ply"));
   for (AccelKind kind : kGrids) {
     const BuiltAccel b = build_accel(kind, s.packed_primitives());
@@ -456,6 +458,7 @@ TEST(GridBuild, CoincidentTrianglesKeepReferencesWithinBudget) {
   }
   // an ordinary scene keeps the uniform grid's density resolution (the two-level grid may lower a
   // few sub-grids whose share of the budget is small) and stays within the budget
+  CUTRACE_REQUIRE_SCENE("teapot.ply");
   const Scene teapot = load_scene(test::scene_path("teapot.ply"));
   EXPECT_EQ(build_accel(AccelKind::Grid, teapot.packed_primitives()).stats.details.find("reduced"), std::string::npos);
   EXPECT_LE(build_accel(AccelKind::HGrid, teapot.packed_primitives()).stats.prim_refs,

@@ -326,6 +326,7 @@ TEST(KdTree, ThreadedBuildEqualsSerialBuild) {
 }
 
 TEST(KdTree, TeapotMatchesBrute) {
+  CUTRACE_REQUIRE_SCENE("teapot.ply");
   const Scene s = load_scene(test::scene_path("teapot.ply"));
   ASSERT_GT(s.num_triangles(), 0u);
   const BuiltAccel b = build_kd(s);

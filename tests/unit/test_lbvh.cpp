@@ -131,6 +131,7 @@ TEST(MortonCode, BitsInterleaveAndDepthBudget) {
 
 TEST(LinearBvh, WellFormedOnSharedScenes) {
   for (const char* name : {"teapot.ply", "bunny.ply", "conference.ply", "cornell_box/CornellBox-Sphere.obj"}) {
+    CUTRACE_REQUIRE_SCENE_IF_SHARED(name);
     const auto boxes = scene_boxes(name);
     for (BvhBuilder b : kLinear)
       for (uint32_t leaf : {1u, 4u, 15u}) {
@@ -145,6 +146,7 @@ TEST(LinearBvh, WellFormedOnSharedScenes) {
 }
 
 TEST(LinearBvh, SameTreeWithAnyThreadCount) {
+  CUTRACE_REQUIRE_SCENE("bunny.ply");
   const auto boxes = scene_boxes("bunny.ply");
   for (BvhBuilder b : kLinear) {
     BuildOptions one = with_builder(b), all = with_builder(b);
@@ -157,6 +159,7 @@ TEST(LinearBvh, SameTreeWithAnyThreadCount) {
 // PLOC improves on the radix tree: lower SAH cost on every real scene (the quality step's point).
 TEST(LinearBvh, PlocCostsLessThanLbvh) {
   for (const char* name : {"conference.ply", "dragon.ply", "sponza.ply", "bunny.ply"}) {
+    CUTRACE_REQUIRE_SCENE_IF_SHARED(name);
     const auto boxes = scene_boxes(name);
     const BvhBuildResult sah = build_binary_bvh(boxes, with_builder(BvhBuilder::Sah));
     const BvhBuildResult lbvh = build_binary_bvh(boxes, with_builder(BvhBuilder::Lbvh));
@@ -246,6 +249,7 @@ TEST(LinearBvh, RejectsBadOptions) {
 }
 
 TEST(LinearBvh, TracerStatisticsNameTheBuilder) {
+  CUTRACE_REQUIRE_SCENE("teapot.ply");
   const Scene s = load_scene(test::scene_path("teapot.ply"));
   for (BvhBuilder b : kLinear) {
     TraceOptions opt;

@@ -116,6 +116,7 @@ TEST(Render, RejectsBadOptions) {
 }
 
 TEST(Render, CornellBoxSphereFromSharedScenes) {
+  CUTRACE_REQUIRE_SCENE("cornell_box/CornellBox-Sphere.obj");
   const Scene s = load_scene(test::scene_path("cornell_box/CornellBox-Sphere.obj"));
   RenderOptions opt;
   opt.width = 48;

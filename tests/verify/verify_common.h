@@ -14,10 +14,12 @@
 #include <tuple>
 #include <vector>
 
+#include "cutrace/accel/structures.h"
 #include "cutrace/builders/builder.h"
 #include "cutrace/core/error.h"
 #include "cutrace/scene/scene.h"
 #include "cutrace/trace/tracer.h"
+#include "reference.h"
 
 namespace cutrace::verify {
 
@@ -49,12 +51,10 @@ inline std::vector<DeviceKind> devices() {
   return out;
 }
 
-/// Every acceleration structure, brute force first.
-inline const AccelKind kAllStructures[] = {AccelKind::Brute,        AccelKind::Grid,   AccelKind::HGrid, AccelKind::Bvh,
-                                           AccelKind::BvhStackless, AccelKind::KdTree, AccelKind::Cwbvh};
+/// Every acceleration structure, brute force first (the table of accel/structures.h).
+inline const std::vector<AccelKind> kAllStructures = structure_kinds();
 /// The structures other than brute force (for scenes too large to brute-force at CI size).
-inline const AccelKind kStructures[] = {AccelKind::Grid,         AccelKind::HGrid,  AccelKind::Bvh,
-                                        AccelKind::BvhStackless, AccelKind::KdTree, AccelKind::Cwbvh};
+inline const std::vector<AccelKind> kStructures = structure_kinds(/*with_brute=*/false);
 
 /// Records `key = value` as a test property and prints it.
 inline void report(const std::string& key, const std::string& value) {
@@ -87,18 +87,9 @@ void for_each_tracer(const Scene& scene, const Kinds& kinds, F&& body, const Bui
     }
 }
 
-/// Closest hits of `rays` in one call.
-inline std::vector<Hit> closest(Tracer& t, const std::vector<Ray>& rays) {
-  std::vector<Hit> hits(rays.size());
-  t.closest_hit(rays.data(), rays.size(), hits.data());
-  return hits;
-}
-/// Any-hit answers of `rays` in one call.
-inline std::vector<uint8_t> occluded(Tracer& t, const std::vector<Ray>& rays) {
-  std::vector<uint8_t> occ(rays.size());
-  t.any_hit(rays.data(), rays.size(), occ.data());
-  return occ;
-}
+/// Closest hits and any-hit answers of `rays` in one call (the support library's).
+using test::closest;
+using test::occluded;
 
 /// Bitwise equality of two hits (t, prim, u, v).
 inline bool identical(const Hit& a, const Hit& b) { return std::memcmp(&a, &b, sizeof(Hit)) == 0; }

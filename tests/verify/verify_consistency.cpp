@@ -14,9 +14,9 @@
 namespace cutrace::verify {
 namespace {
 
-/// Triangles (a shared mesh, a torus) and spheres in one scene.
+/// Triangles (a loaded mesh of tests/data, a torus) and spheres in one scene.
 Scene consistency_scene() {
-  Scene s = load_scene(test::scene_path("teapot.ply"));
+  Scene s = load_scene(test::data_path("meshes/knot.ply"));
   const Aabb b = s.bounds();
   s.append(make_torus(b.center(), 0.4f * length(b.extent()), 0.05f * length(b.extent()), 48, 16));
   for (int i = 0; i < 8; ++i) {

@@ -67,6 +67,7 @@ TEST(VerifyHostileRays, InvalidRaysAreMisses) {
 
 TEST(VerifyHostileRays, RaysInNodePlanesAgreeWithBruteForce) {
   for (const char* name : {"quad_grid", "teapot"}) {
+    if (std::string(name) == "teapot") CUTRACE_REQUIRE_SCENE("teapot.ply");  // after the quad grid's checks
     const Scene s = std::string(name) == "teapot" ? load_scene(test::scene_path("teapot.ply")) : make_quad_grid(32, 32.f);
     const std::vector<Ray> rays = in_plane_rays(s, sized(5000, 200000), 5);
     Tracer brute(s, TraceOptions{});
@@ -94,6 +95,7 @@ double ns_per_ray(Tracer& tracer, const std::vector<Ray>& rays, std::vector<Hit>
 }
 
 TEST(VerifyHostileRays, HostileRaysAreNotSlowerThanValidOnes) {
+  CUTRACE_REQUIRE_SCENE("teapot.ply");
   const Scene s = load_scene(test::scene_path("teapot.ply"));
   const size_t n = 100000;
   const std::vector<Ray> valid = test::oracle_rays(s, n, 9);

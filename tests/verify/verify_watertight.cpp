@@ -32,6 +32,7 @@ const char* const kSharedMeshes[] = {"teapot.ply", "bunny.ply"};
 
 TEST(VerifyWatertightMeshes, SharedMeshesClosedness) {
   for (const char* name : kSharedMeshes) {
+    CUTRACE_REQUIRE_SCENE(name);
     const Scene s = load_scene(test::scene_path(name));
     report(std::string("closed_") + name, is_closed_manifold(s) ? "yes" : "no");
   }

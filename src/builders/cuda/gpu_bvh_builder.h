@@ -5,7 +5,7 @@
 
 #include "builders/bvh_builder.h"
 #include "cutrace/builders/builder.h"
-#include "core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/cuda_util.h"
 
 namespace cutrace::cuda {
 

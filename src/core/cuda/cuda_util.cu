@@ -1,13 +1,10 @@
 // CUDA helpers: error checks, device discovery, allocation with out-of-memory reports.
-#include <algorithm>
 #include <string>
 
-#include "cutrace/trace/tracer.h"
-#include "core/cuda/cuda_util.h"
-#include "trace/cuda/launch.h"
+#include "cutrace/core/cuda/cuda_util.h"
+#include "cutrace/core/error.h"
 
-namespace cutrace {
-namespace cuda {
+namespace cutrace::cuda {
 
 void check(cudaError_t e, const char* what) {
   if (e != cudaSuccess)
@@ -18,9 +15,24 @@ void check_launch(const char* what) {
   check(cudaGetLastError(), (std::string("launch of ") + what).c_str());
 }
 
+bool device_usable(std::string* reason) {
+  int n = 0;
+  const cudaError_t e = cudaGetDeviceCount(&n);
+  if (e != cudaSuccess) {
+    cudaGetLastError();
+    if (reason) *reason = std::string(cudaGetErrorName(e)) + ": " + cudaGetErrorString(e);
+    return false;
+  }
+  if (n == 0) {
+    if (reason) *reason = "no CUDA device found";
+    return false;
+  }
+  return true;
+}
+
 void require_device() {
   std::string reason;
-  if (!cuda_available(&reason)) throw Error("CUDA device requested but none is usable: " + reason);
+  if (!device_usable(&reason)) throw Error("CUDA device requested but none is usable: " + reason);
   check(cudaSetDevice(0), "cudaSetDevice");
 }
 
@@ -54,58 +66,4 @@ double EventTimer::stop(cudaStream_t s) {
   return ms;
 }
 
-uint32_t resident_blocks(const void* kernel, int block) {
-  int blocks_per_sm = 0, sms = 0;
-  check(cudaOccupancyMaxActiveBlocksPerMultiprocessor(&blocks_per_sm, kernel, block, 0), "cudaOccupancyMaxActiveBlocksPerMultiprocessor");
-  check(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, 0), "cudaDeviceGetAttribute");
-  return uint32_t(std::max(1, blocks_per_sm) * std::max(1, sms));
-}
-
-void describe_kernel(const void* kernel, int block, const char* name, KernelInfo* info) {
-  cudaFuncAttributes attr{};
-  check(cudaFuncGetAttributes(&attr, kernel), "cudaFuncGetAttributes");
-  int blocks_per_sm = 0;
-  check(cudaOccupancyMaxActiveBlocksPerMultiprocessor(&blocks_per_sm, kernel, block, 0), "cudaOccupancyMaxActiveBlocksPerMultiprocessor");
-  int max_threads_sm = 0;
-  check(cudaDeviceGetAttribute(&max_threads_sm, cudaDevAttrMaxThreadsPerMultiProcessor, 0), "cudaDeviceGetAttribute");
-  info->name = name;
-  info->registers = attr.numRegs;
-  info->local_bytes = attr.localSizeBytes;
-  info->shared_bytes = attr.sharedSizeBytes;
-  info->block_threads = block;
-  info->active_blocks_per_sm = blocks_per_sm;
-  info->active_warps_per_sm = blocks_per_sm * ((block + 31) / 32);
-  info->max_warps_per_sm = max_threads_sm / 32;
-}
-
-}  // namespace cuda
-
-bool cuda_available(std::string* reason) {
-  int n = 0;
-  const cudaError_t e = cudaGetDeviceCount(&n);
-  if (e != cudaSuccess) {
-    cudaGetLastError();
-    if (reason) *reason = std::string(cudaGetErrorName(e)) + ": " + cudaGetErrorString(e);
-    return false;
-  }
-  if (n == 0) {
-    if (reason) *reason = "no CUDA device found";
-    return false;
-  }
-  return true;
-}
-
-std::string cuda_device_description() {
-  std::string reason;
-  if (!cuda_available(&reason)) return "no usable CUDA device (" + reason + ")";
-  cudaDeviceProp p{};
-  if (cudaGetDeviceProperties(&p, 0) != cudaSuccess) return "unknown CUDA device";
-  int driver = 0;
-  cudaDriverGetVersion(&driver);
-  return std::string(p.name) + ", " + std::to_string(p.multiProcessorCount) + " SMs, CC " +
-         std::to_string(p.major) + "." + std::to_string(p.minor) + ", " +
-         std::to_string(p.totalGlobalMem >> 20) + " MiB, driver " + std::to_string(driver / 1000) + "." +
-         std::to_string((driver % 1000) / 10);
-}
-
-}  // namespace cutrace
+}  // namespace cutrace::cuda

@@ -6,7 +6,7 @@
 #include "cutrace/accel/bvh_wavefront.h"
 #include "cutrace/trace/dispatch.h"
 #include "trace/backend.h"
-#include "core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/cuda_util.h"
 #include "trace/cuda/launch.h"
 #include "trace/cuda/wavefront.h"
 

@@ -4,7 +4,7 @@
 // Laine 2009); and the launcher that picks the organisation and the any-hit / statistics
 // instantiation.
 #include "cutrace/accel/leaf.h"
-#include "core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/cuda_util.h"
 #include "trace/cuda/launch.h"
 
 namespace cutrace::cuda {

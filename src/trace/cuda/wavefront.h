@@ -4,7 +4,7 @@
 #include <cstdint>
 
 #include "cutrace/accel/bvh.h"
-#include "core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/cuda_util.h"
 #include "trace/cuda/launch.h"
 
 namespace cutrace::cuda {

@@ -1,6 +1,8 @@
 #pragma once
-// CUDA helpers for the backend (host side): checked calls, RAII device buffers with
-// out-of-memory errors that name needed and free bytes, event timers.
+/// \file cuda_util.h
+/// CUDA helpers (host side) for the backend and for CUDA code built on the library (the Python
+/// module's kernels): checked calls, RAII device buffers with out-of-memory errors that name needed
+/// and free bytes, event timers. Needs the CUDA runtime headers: include it from CUDA sources only.
 #include <cuda_runtime.h>
 
 #include <cstddef>
@@ -16,6 +18,8 @@ namespace cutrace::cuda {
 void check(cudaError_t e, const char* what);
 /// Checks the launch (cudaGetLastError) of kernel `what`.
 void check_launch(const char* what);
+/// Whether a CUDA device can be used; when not, `*reason` (if given) says why.
+bool device_usable(std::string* reason);
 /// Throws cutrace::Error when no usable device exists; selects device 0 otherwise.
 void require_device();
 

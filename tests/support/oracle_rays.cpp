@@ -1,17 +1,13 @@
-#pragma once
-// Ray sets for the oracle tests: random and adversarial rays for a scene, shared by the CPU
-// oracle (tests/unit) and the GPU oracle (tests/gpu).
-#include <vector>
+#include "oracle_rays.h"
+
+#include <algorithm>
+#include <cmath>
 
 #include "cutrace/core/rng.h"
-#include "cutrace/scene/scene.h"
 
 namespace cutrace::test {
 
-/// `n` rays: a third random through the bounds, a third aimed at vertices and edge midpoints
-/// (some axis-parallel), a sixth grazing along triangle planes, a sixth from inside the bounds;
-/// some with zero direction components and finite tmax.
-inline std::vector<Ray> oracle_rays(const Scene& s, size_t n, uint64_t seed) {
+std::vector<Ray> oracle_rays(const Scene& s, size_t n, uint64_t seed) {
   std::vector<Ray> rays;
   rays.reserve(n);
   Pcg32 rng(seed);
@@ -62,15 +58,6 @@ inline std::vector<Ray> oracle_rays(const Scene& s, size_t n, uint64_t seed) {
     rays.push_back(ray);
   }
   return rays;
-}
-
-/// Closest-hit agreement: same primitive unless the two hits lie within 1e-6 relative of each
-/// other; t within 1e-5 relative; misses agree exactly.
-inline bool same_closest_hit(const Hit& a, const Hit& ref) {
-  if (!a.valid() || !ref.valid()) return a.prim == ref.prim;
-  const float tol = std::max(std::fabs(ref.t), 1e-30f);
-  if (a.prim == ref.prim) return std::fabs(a.t - ref.t) <= 1e-5f * tol;
-  return std::fabs(a.t - ref.t) <= 1e-6f * tol;
 }
 
 }  // namespace cutrace::test

@@ -1,0 +1,17 @@
+// The build without a CUDA compiler: a CUDA render fails with trace's clear error (never a CPU fallback).
+#include <string>
+
+#include "cutrace/core/error.h"
+#include "render/render_setup.h"
+
+#if !CUTRACE_HAS_CUDA
+namespace cutrace {
+
+Image render_cuda(const ShadingData&, const CameraFrame&, const RenderOptions&, RenderStats&) {
+  std::string reason;
+  cuda_available(&reason);
+  throw Error("CUDA device requested but none is usable: " + reason);
+}
+
+}  // namespace cutrace
+#endif

@@ -1,0 +1,45 @@
+# Installs the build BUILD_DIR into WORK_DIR/prefix, then configures, builds and runs the README's
+# example (the C++ block after "Using the library from C++" in README) as the project CONSUMER_DIR
+# against it with find_package(cutrace); the example must print a hit at t ≈ 4.
+#   cmake -DBUILD_DIR=… -DCONSUMER_DIR=… -DREADME=… -DWORK_DIR=… -DGENERATOR=… -DCXX=… -P test_install.cmake
+foreach(v BUILD_DIR CONSUMER_DIR README WORK_DIR GENERATOR CXX)
+  if(NOT DEFINED ${v})
+    message(FATAL_ERROR "test_install.cmake: -D${v}=… is required")
+  endif()
+endforeach()
+file(REMOVE_RECURSE "${WORK_DIR}")
+
+function(step what)
+  execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "${what} failed (${rc}):\n${out}")
+  endif()
+  message(STATUS "${what}: ok")
+  set(step_output "${out}" PARENT_SCOPE)
+endfunction()
+
+file(READ "${README}" readme)
+string(FIND "${readme}" "Using the library from C++" at)
+if(at EQUAL -1)
+  message(FATAL_ERROR "${README} has no \"Using the library from C++\" section")
+endif()
+string(SUBSTRING "${readme}" ${at} -1 readme)
+string(REGEX MATCH "```cpp\n(.*)" block "${readme}")
+string(FIND "${CMAKE_MATCH_1}" "```" end)
+if(NOT block OR end EQUAL -1)
+  message(FATAL_ERROR "no ```cpp block after \"Using the library from C++\" in ${README}")
+endif()
+string(SUBSTRING "${CMAKE_MATCH_1}" 0 ${end} example)
+file(COPY "${CONSUMER_DIR}/CMakeLists.txt" DESTINATION "${WORK_DIR}/src")
+file(WRITE "${WORK_DIR}/src/main.cpp" "${example}")
+
+step("cmake --install" ${CMAKE_COMMAND} --install "${BUILD_DIR}" --prefix "${WORK_DIR}/prefix")
+step("configure the consumer" ${CMAKE_COMMAND} -S "${WORK_DIR}/src" -B "${WORK_DIR}/consumer" -G "${GENERATOR}"
+     -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_COMPILER=${CXX} "-DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix")
+step("build the consumer" ${CMAKE_COMMAND} --build "${WORK_DIR}/consumer")
+step("run the consumer" "${WORK_DIR}/consumer/hello_cutrace")
+message(STATUS "${step_output}")
+if(NOT step_output MATCHES "at t = 4\\.[0-9][0-9]")
+  message(FATAL_ERROR "the example printed \"${step_output}\", not a hit at t = 4.xx")
+endif()
+file(REMOVE_RECURSE "${WORK_DIR}")
