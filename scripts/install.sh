@@ -38,7 +38,9 @@ fi
 # nvcc is used when present (a CUDA toolkit on PATH or in /usr/local/cuda)
 if ! command -v nvcc >/dev/null 2>&1 && [ -x /usr/local/cuda/bin/nvcc ]; then export PATH=/usr/local/cuda/bin:$PATH; fi
 
-cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=Release $PEER_ARGS ${CUTRACE_CMAKE_ARGS:-}
+# with the Python module from the start, so scripts/test.sh builds on this folder without reconfiguring
+cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCUTRACE_PYTHON=ON "-DPython_EXECUTABLE=$(command -v python3)" \
+  $PEER_ARGS ${CUTRACE_CMAKE_ARGS:-}
 cmake --build "$BUILD_DIR" -j"$(nproc)"
 "$BUILD_DIR/cutrace" render demo -o demo.png --width 640 --height 480
 echo "cutrace: built in $BUILD_DIR/, demo render written to demo.png"
