@@ -168,27 +168,13 @@ TEST_P(CwbvhScene, MatchesBruteForceWithEveryLeafSize) {
   CUTRACE_REQUIRE_SCENE_IF_SHARED(GetParam());
   const Scene s = scene_named(GetParam());
   const auto rays = test::oracle_rays(s, 4000, 0xC3B);
-  Tracer brute(s, TraceOptions{});
-  std::vector<Hit> ref(rays.size());
-  std::vector<uint8_t> ref_occ(rays.size());
-  brute.closest_hit(rays.data(), rays.size(), ref.data());
-  brute.any_hit(rays.data(), rays.size(), ref_occ.data());
+  const test::Answers ref = test::brute_force_reference(s, rays);
   for (uint32_t leaf_size : {1u, 2u, 3u, 8u}) {
     TraceOptions opt;
     opt.accel = AccelKind::Cwbvh;
     opt.build.bvh_leaf_size = leaf_size;
     Tracer tracer(s, opt);
-    std::vector<Hit> hits(rays.size());
-    std::vector<uint8_t> occ(rays.size());
-    tracer.closest_hit(rays.data(), rays.size(), hits.data());
-    tracer.any_hit(rays.data(), rays.size(), occ.data());
-    size_t bad = 0, bad_occ = 0;
-    for (size_t i = 0; i < rays.size(); ++i) {
-      bad += !test::same_closest_hit(hits[i], ref[i]);
-      bad_occ += occ[i] != ref_occ[i];
-    }
-    EXPECT_EQ(bad, 0u) << GetParam() << ", leaf size " << leaf_size;
-    EXPECT_EQ(bad_occ, 0u) << GetParam() << ", leaf size " << leaf_size;
+    EXPECT_TRUE(test::matches(test::answers(tracer, rays), ref, rays)) << GetParam() << ", leaf size " << leaf_size;
   }
 }
 
@@ -240,24 +226,13 @@ void expect_cwbvh_matches_brute(const Scene& s, const std::vector<Ray>& rays) {
       else EXPECT_LE(c.prim_seen[k], 1) << "primitive slot " << k;
     }
   }
-  Tracer brute(s, TraceOptions{});
+  const test::Answers ref = test::brute_force_reference(s, rays);
   TraceOptions opt;
   opt.accel = AccelKind::Cwbvh;
   Tracer tracer(s, opt);
-  std::vector<Hit> ref(rays.size()), hits(rays.size());
-  std::vector<uint8_t> ref_occ(rays.size()), occ(rays.size());
-  brute.closest_hit(rays.data(), rays.size(), ref.data());
-  brute.any_hit(rays.data(), rays.size(), ref_occ.data());
-  tracer.closest_hit(rays.data(), rays.size(), hits.data());
-  tracer.any_hit(rays.data(), rays.size(), occ.data());
-  size_t bad = 0, bad_occ = 0, hit_count = 0;
-  for (size_t i = 0; i < rays.size(); ++i) {
-    bad += !test::same_closest_hit(hits[i], ref[i]);
-    bad_occ += occ[i] != ref_occ[i];
-    hit_count += ref[i].valid();
-  }
-  EXPECT_EQ(bad, 0u);
-  EXPECT_EQ(bad_occ, 0u);
+  EXPECT_TRUE(test::matches(test::answers(tracer, rays), ref, rays));
+  size_t hit_count = 0;
+  for (const Hit& h : ref.hits) hit_count += h.valid();
   if (s.num_primitives() > 0 && hit_count == 0) ADD_FAILURE() << "the rays should hit something";
 }
 

@@ -123,42 +123,22 @@ struct Comparison {
   size_t rays = 0, hits = 0, exact = 0, bad = 0, bad_occ = 0;
 };
 
-/// Brute-force answers for `rays`: closest hits and any-hit flags.
-struct Reference {
-  std::vector<Hit> hits;
-  std::vector<uint8_t> occ;
-  Reference(const Scene& s, const std::vector<Ray>& rays) : hits(rays.size()), occ(rays.size()) {
-    Tracer brute(s, TraceOptions{});
-    brute.closest_hit(rays.data(), rays.size(), hits.data());
-    brute.any_hit(rays.data(), rays.size(), occ.data());
-  }
-};
-
 /// Closest and any hit of `kind` against the brute-force reference on the same rays.
-Comparison compare(const Scene& s, AccelKind kind, const std::vector<Ray>& rays, const Reference& ref,
+Comparison compare(const Scene& s, AccelKind kind, const std::vector<Ray>& rays, const test::Answers& ref,
                    const std::string& what) {
   TraceOptions opt;
   opt.accel = kind;
   Tracer grid(s, opt);
-  std::vector<Hit> hits(rays.size());
-  std::vector<uint8_t> occ(rays.size());
-  grid.closest_hit(rays.data(), rays.size(), hits.data());
-  grid.any_hit(rays.data(), rays.size(), occ.data());
+  const test::Answers got = test::answers(grid, rays);
+  const test::Mismatches m = test::count_mismatches(got, ref, rays);
+  if (m.closest) ADD_FAILURE() << to_string(kind) << " on " << what << ": " << m.closest << " closest hits differ, first " << m.first;
   Comparison c;
   c.rays = rays.size();
+  c.bad = m.closest;
+  c.bad_occ = m.any;
   for (size_t i = 0; i < rays.size(); ++i) {
-    const Hit& r = ref.hits[i];
-    c.hits += r.valid();
-    c.exact += hits[i].prim == r.prim && hits[i].t == r.t;
-    if (!test::same_closest_hit(hits[i], r)) {
-      if (c.bad < 3)
-        ADD_FAILURE() << to_string(kind) << " on " << what << ", ray " << i << " org (" << rays[i].org.x << ", "
-                      << rays[i].org.y << ", " << rays[i].org.z << ") dir (" << rays[i].dir.x << ", " << rays[i].dir.y
-                      << ", " << rays[i].dir.z << "): prim " << hits[i].prim << " t " << hits[i].t << ", brute prim "
-                      << r.prim << " t " << r.t;
-      ++c.bad;
-    }
-    c.bad_occ += occ[i] != ref.occ[i];
+    c.hits += ref.hits[i].valid();
+    c.exact += got.hits[i].prim == ref.hits[i].prim && got.hits[i].t == ref.hits[i].t;
   }
   return c;
 }
@@ -182,7 +162,7 @@ TEST_P(GridOracle, MatchesBruteForce) {
     const std::vector<Ray> aligned = grid_aligned_rays(frame_of(s, kind), gc.aligned_rays / 2, 0xA11C);
     rays.insert(rays.end(), aligned.begin(), aligned.end());
   }
-  const Reference ref(s, rays);
+  const test::Answers ref = test::brute_force_reference(s, rays);
   for (AccelKind kind : kGrids) {
     const Comparison c = compare(s, kind, rays, ref, gc.scene);
     EXPECT_EQ(c.bad, 0u) << to_string(kind) << " on " << gc.scene;
@@ -299,7 +279,7 @@ TEST(Grid, MailboxTestsEachPrimitiveOnce) {
       prims += stats[i].prims;
     }
     EXPECT_GT(nodes, 4 * prims) << "the rays cross many cells per primitive";
-    const Comparison c = compare(s, kind, rays, Reference(s, rays), "big triangles");
+    const Comparison c = compare(s, kind, rays, test::brute_force_reference(s, rays), "big triangles");
     EXPECT_EQ(c.bad + c.bad_occ, 0u);
   }
 }
@@ -443,7 +423,7 @@ TEST(GridBuild, CoincidentTrianglesKeepReferencesWithinBudget) {
     const float u = rng.next_float(), v = (1.f - u) * rng.next_float();
     rays.push_back(Ray{Vec3f(u, v, 2.f), 0.f, Vec3f(0.f, 0.f, -1.f), INFINITY});
   }
-  const Reference ref(s, rays);
+  const test::Answers ref = test::brute_force_reference(s, rays);
   for (AccelKind kind : kGrids) {
     const BuiltAccel b = build_accel(kind, s.packed_primitives());
     EXPECT_LE(b.stats.prim_refs, budget) << to_string(kind);

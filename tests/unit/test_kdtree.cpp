@@ -19,6 +19,7 @@
 #include "cutrace/scene/loaders.h"
 #include "cutrace/scene/procedural.h"
 #include "cutrace/trace/tracer.h"
+#include "reference.h"
 #include "test_util.h"
 
 using namespace cutrace;
@@ -133,37 +134,11 @@ std::vector<Ray> adversarial_rays(const Scene& s, size_t n_random, uint64_t seed
 /// Closest and any hit of the kd-tree against brute force, both through the CPU Tracer.
 void expect_matches_brute(const Scene& s, const std::vector<Ray>& rays, const std::string& what,
                           const BuildOptions& build = {}) {
-  TraceOptions bo;
-  bo.accel = AccelKind::Brute;
   TraceOptions ko;
   ko.accel = AccelKind::KdTree;
   ko.build = build;
-  Tracer brute(s, bo), kd(s, ko);
-  const size_t n = rays.size();
-  std::vector<Hit> hb(n), hk(n);
-  std::vector<uint8_t> ob(n), ok(n);
-  brute.closest_hit(rays.data(), n, hb.data());
-  kd.closest_hit(rays.data(), n, hk.data());
-  brute.any_hit(rays.data(), n, ob.data());
-  kd.any_hit(rays.data(), n, ok.data());
-  size_t bad = 0, hits = 0;
-  for (size_t i = 0; i < n; ++i) {
-    hits += hb[i].valid();
-    bool same = hb[i].valid() == hk[i].valid();
-    if (same && hb[i].valid()) {
-      const float dt = std::fabs(hb[i].t - hk[i].t), scale = std::max(std::fabs(hb[i].t), 1e-30f);
-      same = hb[i].prim == hk[i].prim ? dt <= 1e-5f * scale : dt <= 1e-6f * scale;
-    }
-    same = same && ob[i] == ok[i];
-    if (!same && ++bad <= 5) {
-      const Ray& r = rays[i];
-      ADD_FAILURE() << what << " ray " << i << " org (" << r.org.x << ", " << r.org.y << ", " << r.org.z << ") dir ("
-                    << r.dir.x << ", " << r.dir.y << ", " << r.dir.z << ") tmax " << r.tmax << ": brute prim "
-                    << hb[i].prim << " t " << hb[i].t << " occ " << int(ob[i]) << ", kd prim " << hk[i].prim << " t "
-                    << hk[i].t << " occ " << int(ok[i]);
-    }
-  }
-  EXPECT_EQ(bad, 0u) << what << ": " << bad << " of " << n << " rays differ (" << hits << " hits)";
+  Tracer kd(s, ko);
+  EXPECT_TRUE(test::matches(test::answers(kd, rays), test::brute_force_reference(s, rays), rays)) << what;
 }
 
 /// Leaf functor that never hits and counts the leaves a traversal reaches: all the leaves a ray crosses.
