@@ -2,8 +2,9 @@
 # folder of their own configured with clang:
 #   CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCUTRACE_FUZZ=ON -DCUTRACE_CUDA=OFF -DCUTRACE_PYTHON=OFF
 #   cmake --build build-fuzz --target cutrace_fuzzers
-# Only the scene sources (src/scene) are compiled with the fuzzer and sanitizer instrumentation, into
-# a library of their own; the rest of the project is not needed by the harnesses.
+# Only the scene layer's sources and the third-party implementations (src/third_party) are compiled
+# with the fuzzer and sanitizer instrumentation, into a library of their own; the rest of the project
+# is not needed by the harnesses.
 set(CUTRACE_FUZZ_FLAGS -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -g -O1 -UNDEBUG)
 
 # the scene layer's sources (src/CMakeLists.txt) and the third-party implementations (tinygltf), so
