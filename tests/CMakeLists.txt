@@ -26,7 +26,7 @@ function(cutrace_test_suite target prefix)
   target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_options(${target} PRIVATE ${CUTRACE_WARNINGS})
   target_link_options(${target} PRIVATE ${CUTRACE_STATIC_RUNTIME})
-  gtest_discover_tests(${target} TEST_PREFIX "${prefix}." DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+  gtest_discover_tests(${target} TEST_PREFIX "${prefix}." DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 NO_PRETTY_VALUES
                        PROPERTIES SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]" ${S_PROPERTIES})
 endfunction()
 
