@@ -29,6 +29,7 @@ from ._cutrace import (
     icosphere,
     load,
     render,
+    structures,
     write_image,
 )
 
@@ -48,5 +49,6 @@ __all__ = [
     "icosphere",
     "load",
     "render",
+    "structures",
     "write_image",
 ]

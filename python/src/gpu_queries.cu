@@ -4,7 +4,7 @@
 // host rays and results are staged through device buffers. Scratch buffers are kept by the scene
 // between queries (they only grow) and freed with it.
 #include "query_pipeline.h"
-#include "core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/cuda_util.h"
 
 namespace cutrace::py {
 namespace gpu {

@@ -2,11 +2,7 @@
 // this file walks the node tree, applies the node transforms and gathers triangle primitives.
 // External files are read only from inside the folder of the glTF file. tinygltf is not trusted
 // with hostile bytes: the GLB layout and the JSON nesting depth are checked here before it sees them.
-#define TINYGLTF_IMPLEMENTATION
-#define TINYGLTF_NO_STB_IMAGE
-#define TINYGLTF_NO_STB_IMAGE_WRITE
-#define TINYGLTF_NO_EXTERNAL_IMAGE
-#include <tiny_gltf.h>
+#include <tiny_gltf.h>  // configured and implemented in src/third_party/implementations.cpp
 
 #include <algorithm>
 #include <cmath>

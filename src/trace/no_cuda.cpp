@@ -1,6 +1,5 @@
 // The build without a CUDA compiler: CUDA requests fail with a clear error (never a CPU fallback).
 #include "cutrace/core/error.h"
-#include "render/render_setup.h"
 #include "trace/backend.h"
 #include "trace/point_engine.h"
 
@@ -25,10 +24,6 @@ std::unique_ptr<Walker> make_device_walker(Backend&, const FaceTable&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
 std::unique_ptr<PointEngine> make_cuda_point_engine(PointData) {
-  throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
-}
-void render_cuda(const ShadingData&, const PixelParams&, const RenderOptions&, uint32_t, bool, std::vector<Vec3f>&,
-                 std::vector<Vec3f>&, std::vector<Vec3f>&, std::vector<float>&, std::vector<uint32_t>&, RenderStats&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
 

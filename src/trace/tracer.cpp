@@ -6,6 +6,7 @@
 #include <thread>
 
 #include "cutrace/builders/structure_file.h"
+#include "cutrace/accel/structures.h"
 #include "cutrace/core/error.h"
 #include "trace/backend.h"
 
@@ -130,8 +131,9 @@ TraceKernel parse_trace_kernel(const std::string& s) {
 }
 
 void check_trace_options(const TraceOptions& opt) {
-  if (opt.kernel == TraceKernel::Wavefront && opt.accel != AccelKind::Bvh)
-    throw Error(std::string("the wavefront kernels exist for --accel bvh only, not '") + to_string(opt.accel) + "'");
+  if (opt.kernel == TraceKernel::Wavefront && !structure_info(opt.accel).wavefront)
+    throw Error("the wavefront kernels exist for --accel " + structure_names(", ", &StructureInfo::wavefront) + " only, not '" +
+                to_string(opt.accel) + "'");
   if (opt.kernel != TraceKernel::Megakernel && opt.accel == AccelKind::Brute)
     throw Error("brute force has its own thread mappings (--variant); --kernel applies to the structures");
   if (opt.cpu_traversal != CpuTraversal::Auto && (opt.accel != AccelKind::Bvh || opt.device != DeviceKind::Cpu))

@@ -1,6 +1,6 @@
 // The point-query engine on the GPU: point_query.h / winding_number.h, one thread per point, over
 // the BVH uploaded once. Host arrays are staged through device buffers.
-#include "core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/cuda_util.h"
 #include "trace/point_engine.h"
 
 namespace cutrace {

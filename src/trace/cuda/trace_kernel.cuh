@@ -5,7 +5,7 @@
 // instantiation.
 #include "cutrace/accel/leaf.h"
 #include "cutrace/trace/tile_order.h"
-#include "core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/cuda_util.h"
 #include "trace/cuda/launch.h"
 
 namespace cutrace::cuda {
