@@ -454,9 +454,9 @@ Command add_bench_command(CLI::App& app) {
   cmd->add_option("--views", bo->views_file, "views.json to read (default: <scenes-dir>/views.json)");
   cmd->add_option("--scene", bo->scenes, "Comma-separated view names (default: all)");
   cmd->add_option("--ray-kind", bo->ray_kinds, "Comma-separated: primary, shadow, ao, diffuse")->capture_default_str();
-  cmd->add_option("--accel", bo->accels, "Comma-separated structures: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
+  cmd->add_option("--accel", bo->accels, "Comma-separated structures: " + structure_names())
       ->capture_default_str();
-  cmd->add_option("--builder", bo->builders, "Comma-separated BVH builders for bvh, bvh-stackless, cwbvh: sah, lbvh, ploc")
+  cmd->add_option("--builder", bo->builders, "Comma-separated BVH builders for " + structure_names(", ", &StructureInfo::binary_bvh) + ": sah, lbvh, ploc")
       ->capture_default_str();
   cmd->add_option("--variant", bo->variants, "Comma-separated brute-force GPU thread mappings")->capture_default_str();
   cmd->add_option("--kernel", bo->kernels, "Comma-separated kernel organisations of the structures: megakernel, persistent, wavefront (bvh only)")

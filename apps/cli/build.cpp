@@ -4,6 +4,7 @@
 #include <memory>
 
 #include "commands.h"
+#include "cutrace/accel/structures.h"
 #include "cutrace/builders/structure_file.h"
 #include "cutrace/core/error.h"
 #include "cutrace/scene/loaders.h"
@@ -50,9 +51,9 @@ Command add_build_command(CLI::App& app) {
       "build", "Build a scene's acceleration structure on the host and save it (for render/trace --structure)");
   cmd->add_option("scene", c->scene, "Scene file, or 'demo'")->required();
   cmd->add_option("-o,--output", c->out, "Structure file to write (docs/structure_format.md)")->required();
-  cmd->add_option("--accel", c->accel, "acceleration structure: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
+  cmd->add_option("--accel", c->accel, "acceleration structure: " + structure_names())
       ->capture_default_str();
-  cmd->add_option("--builder", c->builder, "BVH builder for bvh, bvh-stackless, cwbvh: sah, lbvh, ploc")->capture_default_str();
+  cmd->add_option("--builder", c->builder, "BVH builder for " + structure_names(", ", &StructureInfo::binary_bvh) + ": sah, lbvh, ploc")->capture_default_str();
   cmd->add_option("--grid-lambda", c->grid_lambda, "grid and hgrid: cells per primitive (the density λ)")
       ->capture_default_str()
       ->check(grid_lambda_range());

@@ -1,5 +1,6 @@
 // Helpers shared by the subcommands of the `cutrace` tool.
 #include "commands.h"
+#include "cutrace/accel/structures.h"
 
 #include <cmath>
 #include <cstdio>
@@ -64,6 +65,6 @@ DeviceKind resolve_device(const std::string& s, int* index) {
   return d;
 }
 
-bool has_binary_bvh(AccelKind k) { return k == AccelKind::Bvh || k == AccelKind::BvhStackless || k == AccelKind::Cwbvh; }
+bool has_binary_bvh(AccelKind k) { return structure_info(k).binary_bvh; }
 
 }  // namespace cutrace

@@ -7,6 +7,7 @@
 
 #include "cli_util.h"
 #include "commands.h"
+#include "cutrace/accel/structures.h"
 #include "cutrace/scene/loaders.h"
 
 namespace cutrace {
@@ -74,7 +75,7 @@ int run_info(const InfoCommand& c) {
   topt.build.threads = c.threads;
   topt.build.grid_density = c.grid_lambda;
   std::vector<std::string> names;  // repeatable, each comma-separated
-  if (c.accels.size() == 1 && c.accels[0] == "all") names = {"brute", "grid", "hgrid", "bvh", "bvh-stackless", "kdtree", "cwbvh"};
+  if (c.accels.size() == 1 && c.accels[0] == "all") for (const StructureInfo& si : kStructureTable) names.push_back(si.name);
   else
     for (const auto& a : c.accels)
       for (const auto& name : split_list(a)) names.push_back(name);
@@ -134,7 +135,7 @@ Command add_info_command(CLI::App& app) {
   cmd->add_option("scene", c->scene, "Scene file, or 'demo'")->required();
   cmd->add_flag("--json", c->as_json, "Print JSON");
   cmd->add_option("--accel", c->accels, "Build these structures and print their statistics (repeatable or comma-separated, or 'all')");
-  cmd->add_option("--builder", c->builders, "BVH builders for bvh, bvh-stackless, cwbvh (comma-separated): sah, lbvh, ploc")
+  cmd->add_option("--builder", c->builders, "BVH builders for " + structure_names(", ", &StructureInfo::binary_bvh) + " (comma-separated): sah, lbvh, ploc")
       ->capture_default_str();
   cmd->add_option("--device", c->device, "where to build: cpu, or cuda (lbvh and ploc then build on the GPU)")
       ->capture_default_str();

@@ -9,6 +9,7 @@
 
 #include "cli_util.h"
 #include "commands.h"
+#include "cutrace/accel/structures.h"
 #include "frames.h"
 #include "views.h"
 #include "cutrace/builders/structure_file.h"
@@ -274,9 +275,9 @@ Command add_render_command(CLI::App& app) {
   cmd->add_option("--light", c->lights, "point light x,y,z[,intensity] (repeatable; replaces the scene's)");
   cmd->add_option("--view", c->view, "standard view FILE:NAME from a views.json (camera and light)");
   cmd->add_option("--triangle", c->tri, "ray-triangle test: lecture, moller-trumbore, watertight")->capture_default_str();
-  cmd->add_option("--accel", c->accel, "acceleration structure: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
+  cmd->add_option("--accel", c->accel, "acceleration structure: " + structure_names())
       ->capture_default_str();
-  cmd->add_option("--builder", c->builder, "BVH builder for bvh, bvh-stackless, cwbvh: sah, lbvh, ploc")->capture_default_str();
+  cmd->add_option("--builder", c->builder, "BVH builder for " + structure_names(", ", &StructureInfo::binary_bvh) + ": sah, lbvh, ploc")->capture_default_str();
   cmd->add_option("--grid-lambda", c->grid_lambda, "grid and hgrid: cells per primitive (the density λ)")->capture_default_str()->check(grid_lambda_range());
   cmd->add_option("--threads", c->threads, "CPU threads (0 = all)")->check(threads_range());
   cmd->add_option("--structure", c->structure, "Structure saved by `cutrace build` for this scene (instead of building --accel)");

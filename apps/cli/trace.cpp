@@ -7,6 +7,7 @@
 
 #include "cli_util.h"
 #include "commands.h"
+#include "cutrace/accel/structures.h"
 #include "cutrace/core/error.h"
 #include "cutrace/core/file_io.h"
 #include "cutrace/scene/loaders.h"
@@ -187,7 +188,7 @@ Command add_trace_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--nsamples", c->nsamples, "signed-distance, occupancy with --inside parity: rays per point (odd), majority vote")
       ->capture_default_str();
-  cmd->add_option("--accel", c->accel, "acceleration structure: brute, grid, hgrid, bvh, bvh-stackless, kdtree, cwbvh")
+  cmd->add_option("--accel", c->accel, "acceleration structure: " + structure_names())
       ->capture_default_str();
   cmd->add_option("--device", c->device, "cpu, cuda, cuda:N, or auto (cuda:0 when a GPU is usable)")->capture_default_str();
   cmd->add_option("--structure", c->structure, "Structure saved by `cutrace build` for this scene (instead of building --accel)");
