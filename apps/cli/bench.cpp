@@ -418,7 +418,10 @@ int run_bench(const BenchOptions& o) {
     }
     if (query_points) {
       if (primary_hits.empty()) {  // the near-surface points start at the primary hits
-        Tracer tracer(scene, TraceOptions{DeviceKind::Cpu, AccelKind::Bvh});
+        TraceOptions to;
+        to.device = DeviceKind::Cpu;
+        to.accel = AccelKind::Bvh;
+        Tracer tracer(scene, to);
         primary_hits.resize(primary.size());
         tracer.closest_hit(primary.data(), primary.size(), primary_hits.data());
       }

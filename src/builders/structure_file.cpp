@@ -9,7 +9,7 @@
 
 #include "cutrace/core/error.h"
 #include "cutrace/core/file_io.h"
-#include "cutrace/trace/dispatch.h"
+#include "cutrace/accel/dispatch.h"
 
 namespace cutrace {
 namespace {

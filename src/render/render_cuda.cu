@@ -4,7 +4,7 @@
 // bands of rows so progress can be shown and the time limit checked.
 #include <algorithm>
 
-#include "cutrace/trace/dispatch.h"
+#include "cutrace/accel/dispatch.h"
 #include "render/render_setup.h"
 #include "cutrace/core/cuda/cuda_util.h"
 

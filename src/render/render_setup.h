@@ -6,7 +6,7 @@
 #include "cutrace/builders/builder.h"
 #include "cutrace/geometry/primitive.h"
 #include "cutrace/render/path.h"
-#include "cutrace/trace/dispatch.h"
+#include "cutrace/accel/dispatch.h"
 
 namespace cutrace {
 

@@ -11,7 +11,7 @@
 #include "cutrace/builders/structure_file.h"
 #include "builders/bvh_wide_cpu_builder.h"
 #include "cutrace/core/error.h"
-#include "cutrace/trace/dispatch.h"
+#include "cutrace/accel/dispatch.h"
 #include "render/render_setup.h"
 #include "cutrace/core/parallel.h"
 #include "trace/cpu/wide_kernels.h"

@@ -11,7 +11,7 @@
 #include "cutrace/render/renderer.h"
 #include "cutrace/scene/loaders.h"
 #include "cutrace/scene/procedural.h"
-#include "cutrace/trace/dispatch.h"
+#include "cutrace/accel/dispatch.h"
 #include "cutrace/trace/tracer.h"
 #include "oracle_rays.h"
 #include "test_util.h"
@@ -210,13 +210,15 @@ struct RecordingLeaf {
 };
 }  // namespace
 
-TEST(BvhTraversal, StacklessAndStackVisitTheSameLeaves) {
+// The stack traversal tests boxes in the padded FMA form (box.h), so it may also reach a leaf whose
+// box the ray only grazes within the pad; the stackless walk tests the exact boxes.
+TEST(BvhTraversal, StackVisitsTheStacklessLeavesAndAtMostAFewMore) {
   CUTRACE_REQUIRE_SCENE("bunny.ply");
   const Scene s = load_scene(test::scene_path("bunny.ply"));
   const BuiltAccel built = build_accel(AccelKind::Bvh, s.packed_primitives());
   const BvhView view = built.view_as<BvhView>(built.blob.data());
   const auto rays = test::oracle_rays(s, 3000, 77);
-  size_t visited = 0;
+  size_t visited = 0, extra = 0;
   for (const Ray& ray : rays) {
     std::set<uint32_t> a, b;
     RecordingLeaf la{&a}, lb{&b};
@@ -224,10 +226,12 @@ TEST(BvhTraversal, StacklessAndStackVisitTheSameLeaves) {
     ha.t = hb.t = ray.tmax;
     Bvh::traverse<false>(view, ray, la, ha);
     BvhStackless::traverse<false>(view, ray, lb, hb);
-    ASSERT_EQ(a, b);
-    visited += a.size();
+    for (uint32_t leaf : b) ASSERT_TRUE(a.count(leaf)) << "the stack traversal skipped leaf " << leaf;
+    visited += b.size();
+    extra += a.size() - b.size();
   }
   EXPECT_GT(visited, rays.size());  // rays do reach leaves
+  EXPECT_LE(extra * 100, visited) << "the padded box test reached " << extra << " more leaves than " << visited;
 }
 
 TEST(BvhBuild, StatisticsAndDepthLimit) {

@@ -12,6 +12,26 @@
 
 using namespace cutrace;
 
+namespace {
+
+// Whether the exact slab test (in double) misses `box` even grown by 32u·(M + |o|) per axis in
+// world units (M bounding |coordinates|, u = 2^-24): twice the pad of the FMA form, so such a box
+// is clearly missed and the FMA form must reject it too.
+bool missed_by_margin(const Aabb& box, const Ray& ray, const Aabb& bounds) {
+  double t0 = ray.tmin, t1 = ray.tmax;
+  for (int ax = 0; ax < 3; ++ax) {
+    const double m = std::max(std::fabs(double(bounds.lo[ax])), std::fabs(double(bounds.hi[ax])));
+    const double grow = 32.0 * std::ldexp(1.0, -24) * (m + std::fabs(double(ray.org[ax])));
+    const double ta = (double(box.lo[ax]) - grow - ray.org[ax]) / double(ray.dir[ax]);
+    const double tb = (double(box.hi[ax]) + grow - ray.org[ax]) / double(ray.dir[ax]);
+    t0 = std::max(t0, std::min(ta, tb));
+    t1 = std::min(t1, std::max(ta, tb));
+  }
+  return t0 > t1 * (1.0 + 1e-6) + 1e-30;
+}
+
+}  // namespace
+
 TEST(BoxFma, AcceptsEveryBoxTheExactTestAcceptsAndRejectsClearMisses) {
   Pcg32 rng(77);
   auto uni = [&](float a, float b) { return a + (b - a) * rng.next_float(); };
@@ -53,7 +73,7 @@ TEST(BoxFma, AcceptsEveryBoxTheExactTestAcceptsAndRejectsClearMisses) {
         ++accepted;
         missed += !fast;
         if (fast) EXPECT_LE(f0, t0) << "near distance not lowered: tmin " << ray.tmin << " dir " << ray.dir.x << "," << ray.dir.y << "," << ray.dir.z << " org " << ray.org.x << "," << ray.org.y << "," << ray.org.z << " box " << box.lo.x << "," << box.lo.y << "," << box.lo.z << " " << box.hi.x << "," << box.hi.y << "," << box.hi.z;
-      } else if (t0 > t1 + 1e-3 * (std::fabs(t1) + size)) {
+      } else if (missed_by_margin(box, ray, bounds)) {
         ++far_total;
         far_accepted += fast;
       }

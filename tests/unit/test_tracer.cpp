@@ -8,7 +8,7 @@
 #include "cutrace/core/error.h"
 #include "cutrace/core/rng.h"
 #include "cutrace/scene/procedural.h"
-#include "cutrace/trace/dispatch.h"
+#include "cutrace/accel/dispatch.h"
 #include "cutrace/trace/tracer.h"
 
 using namespace cutrace;

@@ -52,10 +52,6 @@ enum class CpuTraversal : uint8_t { Auto = 0, Scalar = 1, Portable = 2, Avx2 = 3
 
 struct TraceOptions {
   DeviceKind device = DeviceKind::Cpu;
-  /// Which CUDA device (`cuda:N`); every call of a CUDA Tracer runs on it, setting it for the
-  /// call and restoring the caller's current device after, so Tracers on several devices can live
-  /// in one process. The CPU is one device: 0.
-  int device_index = 0;
   AccelKind accel = AccelKind::Brute;  ///< acceleration structure
   BuildOptions build;                  ///< its build parameters
   /// Ray–triangle test. The structures other than brute force use the watertight test; asking
@@ -68,6 +64,10 @@ struct TraceOptions {
   /// width (camera rays), traced on the GPU one 8×4 pixel tile per warp (trace/tile_order.h). Only
   /// the order threads take rays in changes, never the results.
   uint32_t image_width = 0;
+  /// Which CUDA device (`cuda:N`; declared after `accel`, so `{device, accel}` initialises those two); every call of a CUDA Tracer runs on it, setting it for the
+  /// call and restoring the caller's current device after, so Tracers on several devices can live
+  /// in one process. The CPU is one device: 0.
+  int device_index = 0;
   CpuTraversal cpu_traversal = CpuTraversal::Auto;  ///< CPU backend, bvh only
 };
 

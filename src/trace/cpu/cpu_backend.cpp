@@ -8,7 +8,7 @@
 
 #include "cutrace/accel/bvh_wavefront.h"
 #include "cutrace/core/error.h"
-#include "cutrace/trace/dispatch.h"
+#include "cutrace/accel/dispatch.h"
 #include "trace/backend.h"
 #include "cutrace/core/parallel.h"
 

@@ -1,5 +1,5 @@
 // The brute-force launches: the lecture's three thread mappings, and the per-ray statistics path.
-#include "cutrace/trace/dispatch.h"
+#include "cutrace/accel/dispatch.h"
 #include "trace/cuda/brute_force_kernels.cuh"
 #include "trace/cuda/trace_kernel.cuh"
 

@@ -5,7 +5,7 @@
 
 #include "builders/cuda/gpu_bvh_builder.h"
 #include "cutrace/accel/bvh_wavefront.h"
-#include "cutrace/trace/dispatch.h"
+#include "cutrace/accel/dispatch.h"
 #include "trace/backend.h"
 #include "cutrace/core/cuda/cuda_util.h"
 #include "trace/cuda/launch.h"
