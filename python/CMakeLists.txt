@@ -39,7 +39,9 @@ list(INSERT CUTRACE_PY_LINK ${at} "${CUTRACE_ZLIB_SHARED}")
 target_link_libraries(_cutrace PRIVATE cutrace_py_cuda ${CUTRACE_PY_LINK})
 target_compile_options(_cutrace PRIVATE ${CUTRACE_WARNINGS})
 target_compile_definitions(_cutrace PRIVATE CUTRACE_VERSION="${PROJECT_VERSION}")
-target_link_options(_cutrace PRIVATE ${CUTRACE_STATIC_RUNTIME})
+# the static libstdc++/libgcc (and the CUDA runtime) stay private to the module: exported, they would
+# interpose on other extensions' C++ runtime (importing open3d after cutrace failed with std::bad_cast)
+target_link_options(_cutrace PRIVATE ${CUTRACE_STATIC_RUNTIME} -Wl,--exclude-libs,ALL)
 set_target_properties(_cutrace PROPERTIES LIBRARY_OUTPUT_DIRECTORY "${CUTRACE_PY_STAGE}")
 
 # the package's Python files and the CLI, copied beside the module
