@@ -12,7 +12,8 @@ set(CUTRACE_FUZZ_FLAGS -fsanitize=fuzzer,address,undefined -fno-sanitize-recover
 get_target_property(CUTRACE_FUZZ_SCENE_SOURCES cutrace_scene SOURCES)
 list(TRANSFORM CUTRACE_FUZZ_SCENE_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/src/)
 get_target_property(CUTRACE_THIRD_PARTY_DEFINITIONS cutrace_third_party INTERFACE_COMPILE_DEFINITIONS)
-add_library(cutrace_fuzz_scene STATIC ${CUTRACE_FUZZ_SCENE_SOURCES} ${PROJECT_SOURCE_DIR}/src/third_party/implementations.cpp)
+add_library(cutrace_fuzz_scene STATIC ${CUTRACE_FUZZ_SCENE_SOURCES} ${PROJECT_SOURCE_DIR}/src/core/file_io.cpp
+            ${PROJECT_SOURCE_DIR}/src/third_party/implementations.cpp)
 target_include_directories(cutrace_fuzz_scene PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_compile_definitions(cutrace_fuzz_scene PUBLIC CUTRACE_HAS_CUDA=0 PRIVATE ${CUTRACE_THIRD_PARTY_DEFINITIONS})
 target_compile_options(cutrace_fuzz_scene PUBLIC ${CUTRACE_FUZZ_FLAGS} PRIVATE ${CUTRACE_WARNINGS})
