@@ -41,6 +41,19 @@ Query parse_query(const std::string& s) {
 bool is_point_query(Query q) { return q >= Query::ClosestPoint; }
 
 /// --query closest-point | distance | signed-distance | occupancy: points in, one record per point out.
+/// The Tracer options of the command line (device and index, structure, triangle test, threads),
+/// the same for ray and point queries.
+TraceOptions trace_options(const TraceCommand& c) {
+  TraceOptions opt;
+  opt.device = resolve_device(c.device, &opt.device_index);
+  opt.accel = parse_accel(c.accel);
+  opt.triangle = parse_triangle_algo(c.triangle);
+  opt.build.threads = c.threads;
+  opt.build.grid_density = c.grid_lambda;
+  opt.threads = c.threads;
+  return opt;
+}
+
 int run_point_query(const TraceCommand& c, Query q) {
   if (c.points.empty()) throw Error("--query " + c.query + " needs --points FILE (float32 [N][3], docs/raw_rays.md)");
   if (!c.rays.empty()) throw Error("--query " + c.query + " reads --points, not --rays");
@@ -51,12 +64,7 @@ int run_point_query(const TraceCommand& c, Query q) {
   check_output_path(c.out);
   const InsideTest test = parse_inside_test(c.inside);
   if (c.nsamples == 0 || c.nsamples % 2 == 0) throw Error("--nsamples must be odd, got " + std::to_string(c.nsamples));
-  TraceOptions opt;
-  opt.device = resolve_device(c.device);
-  opt.accel = parse_accel(c.accel);
-  opt.build.threads = c.threads;
-  opt.build.grid_density = c.grid_lambda;
-  opt.threads = c.threads;
+  const TraceOptions opt = trace_options(c);
   const auto t_load = Clock::now();
   const Scene scene = load_scene(c.scene);
   const double load_ms = ms_since(t_load);
@@ -103,13 +111,7 @@ int run_trace(const TraceCommand& c) {
   if (std::filesystem::equivalent(c.rays, c.out, ec)) throw Error(c.out + ": the output would overwrite the rays file");
   const std::vector<Ray> rays = read_rays(c.rays);  // checked before the scene is loaded: fail fast
   check_output_path(c.out);
-  TraceOptions opt;
-  opt.device = resolve_device(c.device, &opt.device_index);
-  opt.accel = parse_accel(c.accel);
-  opt.triangle = parse_triangle_algo(c.triangle);
-  opt.build.threads = c.threads;
-  opt.build.grid_density = c.grid_lambda;
-  opt.threads = c.threads;
+  const TraceOptions opt = trace_options(c);
   const auto t_load = Clock::now();
   const Scene scene = load_scene(c.scene);
   const double load_ms = ms_since(t_load);

@@ -5,20 +5,16 @@
 // between queries (they only grow) and freed with it.
 #include "query_pipeline.h"
 #include "cutrace/core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/for_each.cuh"
 
 namespace cutrace::py {
 namespace gpu {
 
 using cuda::DeviceBuffer;
 
-constexpr unsigned kBlock = 256;
-inline unsigned blocks_for(size_t n) { return unsigned((n + kBlock - 1) / kBlock); }
-
-template <class F>
-__global__ void for_each_kernel(size_t n, F f) {
-  const size_t i = size_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (i < n) f(i);
-}
+using cuda::blocks_for;
+using cuda::for_each_kernel;
+using cuda::kBlock;
 
 /// Device copies of the primitive tables and the scratch of the queries.
 struct Workspace {

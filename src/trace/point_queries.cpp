@@ -17,6 +17,9 @@ PointQueries::PointQueries(const Scene& scene, const TraceOptions& opt) {
     std::string why;
     if (!cuda_available(&why)) throw Error("CUDA device requested but none is usable: " + why);
   }
+  if (opt.device_index != 0)  // the point engine has no per-call device scope yet: never a silent cuda:0
+    throw Error("point queries run on " + device_string(opt.device, 0) + " only, not on " +
+                device_string(opt.device, opt.device_index));
   PointData data;
   BuildOptions build = opt.build;
   build.bvh_builder = BvhBuilder::Sah;

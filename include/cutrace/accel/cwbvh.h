@@ -111,16 +111,6 @@ CT_HDI float cwbvh_byte(uint64_t word, uint32_t i) {
 #endif
 }
 
-/// a·b + c: one fused multiply-add on the device, two roundings on the host; the pads of
-/// CwbvhNodeRay cover either.
-CT_HDI float cwbvh_madd(float a, float b, float c) {
-#if CT_DEVICE_CODE
-  return fmaf(a, b, c);
-#else
-  return a * b + c;
-#endif
-}
-
 /// The per-node part of the child box tests in the FMA form the paper uses (§3.3): the distance to
 /// plane p + q·s along axis a is q·(s·inv) + (p − o)·inv, so each of a child's six planes costs one
 /// multiply-add (and a byte permute), instead of dequantizing the plane and then subtracting and
@@ -171,12 +161,12 @@ struct CwbvhNodeRay {
 
   /// Whether child slot i's box overlaps [tmin, tmax] along the ray (conservatively).
   CT_HDI bool hit(uint32_t i, float tmin, float tmax) const {
-    const float nx = cwbvh_madd(cwbvh_byte(near_x, i), scale_inv.x, near_off.x);
-    const float ny = cwbvh_madd(cwbvh_byte(near_y, i), scale_inv.y, near_off.y);
-    const float nz = cwbvh_madd(cwbvh_byte(near_z, i), scale_inv.z, near_off.z);
-    const float fx = cwbvh_madd(cwbvh_byte(far_x, i), scale_inv.x, far_off.x);
-    const float fy = cwbvh_madd(cwbvh_byte(far_y, i), scale_inv.y, far_off.y);
-    const float fz = cwbvh_madd(cwbvh_byte(far_z, i), scale_inv.z, far_off.z);
+    const float nx = box_madd(cwbvh_byte(near_x, i), scale_inv.x, near_off.x);
+    const float ny = box_madd(cwbvh_byte(near_y, i), scale_inv.y, near_off.y);
+    const float nz = box_madd(cwbvh_byte(near_z, i), scale_inv.z, near_off.z);
+    const float fx = box_madd(cwbvh_byte(far_x, i), scale_inv.x, far_off.x);
+    const float fy = box_madd(cwbvh_byte(far_y, i), scale_inv.y, far_off.y);
+    const float fz = box_madd(cwbvh_byte(far_z, i), scale_inv.z, far_off.z);
     const float t0 = fmaxf(fmaxf(nx, ny), fmaxf(nz, tmin));
     const float t1 = fminf(fminf(fx, fy), fminf(fz, tmax));
     return t0 <= t1;

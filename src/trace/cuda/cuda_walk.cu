@@ -5,6 +5,7 @@
 #include <cuda/std/functional>
 
 #include "cutrace/core/cuda/cuda_util.h"
+#include "cutrace/core/cuda/for_each.cuh"
 #include "trace/backend.h"
 #include "trace/walk.h"
 
@@ -13,14 +14,9 @@ namespace {
 
 using cuda::DeviceBuffer;
 
-constexpr unsigned kBlock = 256;
-inline unsigned blocks_for(size_t n) { return unsigned((n + kBlock - 1) / kBlock); }
-
-template <class F>
-__global__ void for_each_kernel(size_t n, F f) {
-  const size_t i = size_t(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (i < n) f(i);
-}
+using cuda::blocks_for;
+using cuda::for_each_kernel;
+using cuda::kBlock;
 
 template <class F>
 __global__ void any_of_kernel(size_t n, F f, uint32_t* flag) {
