@@ -298,13 +298,53 @@ class RaycastingScene {
     const bool dev = q.rays.on_device;
     ResultBlock splits(BlockLayout(kSplitFields, n + 1).bytes, dev), hits;
     size_t total = 0;
-    run(q, [&] {
-      scene_.queries().list_intersections(q.rays, q.opt, splits.data(), [&](size_t t) {
-        total = t;
-        hits = ResultBlock(BlockLayout(kListFields, t).bytes, dev);
-        return hits.data();
+    if (dev || n <= kFirstChunk) {
+      run(q, [&] {
+        scene_.queries().list_intersections(q.rays, q.opt, splits.data(), [&](size_t t) {
+          total = t;
+          hits = ResultBlock(BlockLayout(kListFields, t).bytes, dev);
+          return hits.data();
+        });
       });
-    });
+    } else {
+      // host rays in chunks (Ctrl-C between them): each chunk's hits appended to growing columns,
+      // ray ids and splits shifted by the chunk's start, then one result block of the total
+      std::vector<uint32_t> ray, geometry, primitive;
+      std::vector<float> t_hit, uv;
+      uint32_t* all_splits = reinterpret_cast<uint32_t*>(splits.data());
+      std::vector<uint8_t> part_splits, part_hits;
+      run(q, [&] {
+        for_chunks(q.rays, [&](const RaysView& view, size_t start) {
+          part_splits.resize(BlockLayout(kSplitFields, view.n + 1).bytes);
+          size_t count = 0;
+          scene_.queries().list_intersections(view, q.opt, part_splits.data(), [&](size_t t) {
+            count = t;
+            // the columns so far, this chunk's block and the final block, together
+            const size_t record = 4 * sizeof(uint32_t) + 2 * sizeof(float);
+            require_host_memory("list_intersections' hits", 2 * (total + t) * record + BlockLayout(kListFields, t).bytes);
+            part_hits.resize(BlockLayout(kListFields, t).bytes);
+            return part_hits.data();
+          });
+          const uint32_t* ps = reinterpret_cast<const uint32_t*>(part_splits.data());
+          for (size_t i = 0; i < view.n; ++i) all_splits[start + i] = uint32_t(total + ps[i]);
+          const ListOut o = ListOut::at(part_hits.data(), count);
+          for (size_t k = 0; k < count; ++k) ray.push_back(uint32_t(start + o.ray[k]));
+          geometry.insert(geometry.end(), o.geometry, o.geometry + count);
+          primitive.insert(primitive.end(), o.primitive, o.primitive + count);
+          t_hit.insert(t_hit.end(), o.t, o.t + count);
+          uv.insert(uv.end(), o.uv, o.uv + 2 * count);
+          total += count;
+        });
+        all_splits[n] = uint32_t(total);
+      });
+      hits = ResultBlock(BlockLayout(kListFields, total).bytes, false);
+      const ListOut o = ListOut::at(hits.data(), total);
+      std::copy(ray.begin(), ray.end(), o.ray);
+      std::copy(geometry.begin(), geometry.end(), o.geometry);
+      std::copy(primitive.begin(), primitive.end(), o.primitive);
+      std::copy(t_hit.begin(), t_hit.end(), o.t);
+      std::copy(uv.begin(), uv.end(), o.uv);
+    }
     nb::dict d = as_dict(kSplitFields, result_arrays(splits, kSplitFields, {n + 1}, n + 1, q.fw));
     const std::vector<nb::object> arrays = result_arrays(hits, kListFields, {total}, total, q.fw);
     for (size_t k = 0; k < arrays.size(); ++k) d[kListFields[k].name] = arrays[k];
@@ -316,10 +356,9 @@ class RaycastingScene {
     Query q = prepare(rays, 0.f, 0.f, false, stream, 8);
     if (q.rays.comp_stride != 1 || (q.rays.n > 1 && q.rays.ray_stride != 8))
       throw nb::value_error("raw rays must be C-contiguous (..., 8) float32");
-    ResultBlock block(BlockLayout(kHitFields, q.rays.n).bytes, q.rays.on_device);
-    run(q, [&] {
-      scene_.queries().closest_hit_raw(reinterpret_cast<const Ray*>(q.rays.data), q.rays.n, q.rays.on_device,
-                                       reinterpret_cast<Hit*>(block.data()), q.opt.stream);
+    ResultBlock block = run_chunked(q, kHitFields, [](QueryBackend& b, const RaysView& r, const QueryOptions& o,
+                                                      uint8_t* out) {
+      b.closest_hit_raw(reinterpret_cast<const Ray*>(r.data), r.n, r.on_device, reinterpret_cast<Hit*>(out), o.stream);
     });
     return result_arrays(block, kHitFields, q.lead, q.rays.n, q.fw)[0];
   }
@@ -435,9 +474,9 @@ class RaycastingScene {
 
   /// Runs a query whose results are one record of `fields` per ray: allocates the result block
   /// (after checking that it and the working memory of a chunk fit in memory together), then
-  /// traces host rays in chunks of about kChunkSeconds each, without the GIL, and checks for
-  /// signals between chunks, so Ctrl-C stops a long query within a second (KeyboardInterrupt).
-  /// Device rays are traced in one call. trace(backend, rays, options, block) runs one chunk.
+  /// traces host rays in chunks (for_chunks) without the GIL, so Ctrl-C stops a long query within a
+  /// second (KeyboardInterrupt). Device rays are traced in one call. trace(backend, rays, options,
+  /// block) runs one chunk.
   template <size_t K, class F>
   ResultBlock run_chunked(const Query& q, const Field (&fields)[K], F trace) {
     const size_t n = q.rays.n;
@@ -448,40 +487,46 @@ class RaycastingScene {
       require_host_memory("the query's results and working memory",
                           layout.bytes + std::min(n, kMaxChunk) * (record + kScratchPerRay));
     ResultBlock block(layout.bytes, q.rays.on_device);
-    {
-      nb::gil_scoped_release release;
-      std::lock_guard<std::mutex> lock(mutex_);  // the scene stays as it is between chunks
+    run(q, [&] {
       QueryBackend& backend = scene_.queries();
-      size_t chunk = kFirstChunk;
-      if (q.rays.on_device || n <= chunk) {
+      if (q.rays.on_device || n <= kFirstChunk) {
         trace(backend, q.rays, q.opt, block.data());
-      } else {
-        std::vector<uint8_t> part;
-        for (size_t start = 0; start < n;) {
-          const size_t len = std::min(chunk, n - start);
-          RaysView view = q.rays;
-          view.data += int64_t(start) * q.rays.ray_stride;
-          view.n = len;
-          const BlockLayout part_layout(fields, len);
-          part.resize(part_layout.bytes);
-          const auto t0 = std::chrono::steady_clock::now();
-          trace(backend, view, q.opt, part.data());
-          const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-          for (size_t k = 0; k < K; ++k) {
-            const size_t record = fields[k].inner * dtype_size(fields[k].dtype);
-            std::memcpy(block.data() + layout.offset[k] + start * record, part.data() + part_layout.offset[k], len * record);
-          }
-          start += len;
-          // aim at kChunkSeconds per chunk: at most doubling, within [kFirstChunk / 4, kMaxChunk]
-          const double scaled = s > 0.0 ? double(len) * kChunkSeconds / s : double(2 * len);
-          chunk = size_t(std::clamp(scaled, double(kFirstChunk / 4), double(std::min(2 * len, kMaxChunk))));
-          nb::gil_scoped_acquire acquire;
-          if (PyErr_CheckSignals() != 0) throw nb::python_error();
-        }
+        return;
       }
-    }
-    last_input_ = reinterpret_cast<uintptr_t>(q.rays.data);
+      std::vector<uint8_t> part;
+      for_chunks(q.rays, [&](const RaysView& view, size_t start) {
+        const BlockLayout part_layout(fields, view.n);
+        part.resize(part_layout.bytes);
+        trace(backend, view, q.opt, part.data());
+        for (size_t k = 0; k < K; ++k) {
+          const size_t bytes = fields[k].inner * dtype_size(fields[k].dtype);
+          std::memcpy(block.data() + layout.offset[k] + start * bytes, part.data() + part_layout.offset[k], view.n * bytes);
+        }
+      });
+    });
     return block;
+  }
+
+  /// Calls f(view, start) on consecutive chunks of host rays that aim at kChunkSeconds each (the
+  /// first kFirstChunk rays, then scaled by the time the last took: at most doubling, within
+  /// [kFirstChunk / 4, kMaxChunk]) and checks for signals between them, taking the GIL for that
+  /// only: a pending KeyboardInterrupt stops the loop (nb::python_error). Runs without the GIL.
+  template <class F>
+  static void for_chunks(const RaysView& rays, F f) {
+    size_t chunk = kFirstChunk;
+    for (size_t start = 0; start < rays.n;) {
+      RaysView view = rays;
+      view.data += int64_t(start) * rays.ray_stride;
+      view.n = std::min(chunk, rays.n - start);
+      const auto t0 = std::chrono::steady_clock::now();
+      f(view, start);
+      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      start += view.n;
+      const double scaled = s > 0.0 ? double(view.n) * kChunkSeconds / s : double(2 * view.n);
+      chunk = size_t(std::clamp(scaled, double(kFirstChunk / 4), double(std::min(2 * view.n, kMaxChunk))));
+      nb::gil_scoped_acquire acquire;
+      if (PyErr_CheckSignals() != 0) throw nb::python_error();
+    }
   }
 
   /// Runs f without the GIL, one query at a time per scene.
@@ -501,7 +546,7 @@ class RaycastingScene {
     return f();
   }
 
-  static constexpr size_t kFirstChunk = 1 << 12;  ///< rays of a query's first chunk
+  static constexpr size_t kFirstChunk = 1 << 8;   ///< rays of a query's first chunk (a slow query: list on brute force, ~1 ms a ray)
   static constexpr size_t kMaxChunk = 1 << 22;    ///< rays of a chunk at most
   static constexpr double kChunkSeconds = 0.1;    ///< the time a chunk aims at
   /// Working memory of the CPU backend per ray of a chunk (cutrace rays, two hit arrays, counts).
@@ -682,7 +727,7 @@ the direction's length). They are read where they are, never copied or converted
 CuPy or any DLPack / __cuda_array_interface__ array, read-only ones included (np.broadcast_to, a
 memory-mapped .npy); wrong dtype or shape raises TypeError / ValueError, an array whose producer
 refuses to export it TypeError, results that cannot fit in memory MemoryError (before anything is
-allocated). cast_rays, test_occlusions and count_intersections trace host rays in chunks without
+allocated). cast_rays, test_occlusions, count_intersections and list_intersections trace host rays in chunks without
 the GIL: Ctrl-C stops them within a second (KeyboardInterrupt). Results have the rays' leading shape. Host rays give NumPy results (traced on the
 scene's device); CUDA rays (scene on "cuda") give results on the GPU, as PyTorch tensors for
 PyTorch input, CuPy arrays for CuPy input, else DLPack arrays, computed on the input's current

@@ -182,7 +182,8 @@ def test_non_finite_lights_are_value_errors():
             cutrace.render("demo", 8, 8, device="cpu", lights=[light])
 
 
-def test_ctrl_c_interrupts_a_long_cast_rays():
+@pytest.mark.parametrize("query", ["cast_rays", "list_intersections", "_closest_hit_raw"])
+def test_ctrl_c_interrupts_a_long_query(query):
     import signal
     import threading
     import time
@@ -190,25 +191,44 @@ def test_ctrl_c_interrupts_a_long_cast_rays():
     ball = cutrace.icosphere([0, 0, 0], 1.0, 4)  # 5120 triangles, traced by brute force
     s = cutrace.RaycastingScene(device="cpu", accel="brute")
     s.add_triangles(ball)
-    rays = np.broadcast_to(np.array([0, 0, 3, 0, 0, -1], np.float32), (2_000_000, 6))  # minutes of work
+    ray = [0, 0, 3, 0, 0, 0, -1, 1e30] if query == "_closest_hit_raw" else [0, 0, 3, 0, 0, -1]  # raw: o, tmin, d, tmax
+    rays = np.broadcast_to(np.array(ray, np.float32), (2_000_000, len(ray)))  # minutes of work
+    if query == "_closest_hit_raw":
+        rays = np.ascontiguousarray(rays)
     timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
     t0 = time.monotonic()
     timer.start()
     with pytest.raises(KeyboardInterrupt):
-        s.cast_rays(rays)
+        getattr(s, query)(rays)
     elapsed = time.monotonic() - t0
     timer.join()
-    assert elapsed < 0.5 + 1.0, f"cast_rays stopped {elapsed - 0.5:.2f} s after Ctrl-C"
-    # a chunked query (more than 4096 rays) answers as unchunked ones
+    assert elapsed < 0.5 + 1.0, f"{query} stopped {elapsed - 0.5:.2f} s after Ctrl-C"
+
+
+def test_chunked_queries_answer_as_unchunked_ones():
+    # more than 256 host rays are traced in chunks; the answers equal those of smaller calls
+    ball = cutrace.icosphere([0, 0, 0], 1.0, 4)
     rng = np.random.default_rng(7)
     origins = rng.normal(size=(10000, 3)).astype(np.float32)
     origins *= 3 / np.linalg.norm(origins, axis=1, keepdims=True)
     few = np.concatenate([origins, rng.uniform(-1, 1, (10000, 3)).astype(np.float32) - origins], axis=1)
-    s = cutrace.RaycastingScene(device="cpu")  # the same ball, quick to trace
+    s = cutrace.RaycastingScene(device="cpu")
     s.add_triangles(ball)
+    ranges = range(0, 10000, 2500)
     whole = s.cast_rays(few)
-    parts = [s.cast_rays(few[k:k + 2500]) for k in range(0, 10000, 2500)]
+    parts = [s.cast_rays(few[k:k + 2500]) for k in ranges]
     for key, value in whole.items():
         np.testing.assert_array_equal(value, np.concatenate([p[key] for p in parts]), err_msg=key)
-    np.testing.assert_array_equal(s.count_intersections(few), np.concatenate([s.count_intersections(few[k:k + 2500]) for k in range(0, 10000, 2500)]))
+    np.testing.assert_array_equal(s.count_intersections(few), np.concatenate([s.count_intersections(few[k:k + 2500]) for k in ranges]))
+    whole = s.list_intersections(few)
+    parts = [s.list_intersections(few[k:k + 2500]) for k in ranges]
+    assert whole["ray_splits"][-1] == len(whole["t_hit"]) > 10000  # most rays cross the ball twice
+    splits = [whole["ray_splits"][:1]] + [p["ray_splits"][1:] + whole["ray_splits"][k] for p, k in zip(parts, ranges)]
+    np.testing.assert_array_equal(whole["ray_splits"], np.concatenate(splits))
+    np.testing.assert_array_equal(whole["ray_ids"], np.concatenate([p["ray_ids"] + k for p, k in zip(parts, ranges)]))
+    for key in ("geometry_ids", "primitive_ids", "t_hit", "primitive_uvs"):
+        np.testing.assert_array_equal(whole[key], np.concatenate([p[key] for p in parts]), err_msg=key)
+    column = np.ones((10000, 1), np.float32)
+    raw = np.concatenate([few[:, :3], 0 * column, few[:, 3:], 1e30 * column], axis=1)
+    np.testing.assert_array_equal(s._closest_hit_raw(raw), np.concatenate([s._closest_hit_raw(raw[k:k + 2500]) for k in ranges]))
 
