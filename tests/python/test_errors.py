@@ -102,6 +102,19 @@ def test_host_out_of_memory_is_a_memory_error_with_numbers(scene):
     assert "needed" in str(info.value) and "free" in str(info.value)
 
 
+def test_memory_is_checked_for_all_allocations_together(scene):
+    # results that alone fit in memory, but not with the working memory of a chunk beside them
+    memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    record = 32  # bytes of one ray's cast_rays results: t, ids, uv, normal
+    n = (memory - (64 << 20)) // record
+    if n >= 1 << 32:
+        pytest.skip("this machine's memory takes more rays than one call may have")
+    huge = np.lib.stride_tricks.as_strided(RAY, shape=(n, 6), strides=(0, 4))
+    with pytest.raises(MemoryError) as info:
+        scene.cast_rays(huge)
+    assert record * n < memory < info.value.needed_bytes
+
+
 def test_too_many_rays_per_call(scene):
     huge = np.lib.stride_tricks.as_strided(RAY, shape=(1 << 32, 6), strides=(0, 4))
     with pytest.raises(ValueError, match="2\\^32"):
