@@ -212,25 +212,29 @@ struct Cwbvh {
       const CwbvhNode n = v.nodes[index];
       leaf.count_node();
 
-      // test the eight child boxes: the FMA form where it applies, else the exact dequantized boxes
-      uint32_t inner_hits = 0, prim_hits = 0;
+      // test the eight child boxes: the FMA form where it applies (unrolled, no other path in the
+      // loop, so the exact test's registers do not count against it), else the exact dequantized boxes
+      uint32_t box_hits = 0;  // bit i: child slot i's box is hit (empty slots are masked below)
       const Vec3f scale = cwbvh_scales(n);
       CwbvhNodeRay nr;
-      const bool fast = nr.setup(n, scale, br);
+      if (nr.setup(n, scale, br)) {
+#if defined(__CUDACC__)
+#pragma unroll
+#endif
+        for (uint32_t i = 0; i < kCwbvhWidth; ++i) box_hits |= uint32_t(nr.hit(i, ray.tmin, hit.t)) << i;
+      } else {
+        for (uint32_t i = 0; i < kCwbvhWidth; ++i) {
+          float t0, t1;
+          box_hits |= uint32_t(intersect_box(cwbvh_child_box(n, scale, i), br, ray.tmin, hit.t, &t0, &t1)) << i;
+        }
+      }
+      uint32_t inner_hits = 0, prim_hits = 0;
 #if defined(__CUDACC__)
 #pragma unroll
 #endif
       for (uint32_t i = 0; i < kCwbvhWidth; ++i) {
         const uint32_t meta = n.meta[i];
-        if (meta == 0) continue;
-        bool h;
-        if (fast) {
-          h = nr.hit(i, ray.tmin, hit.t);
-        } else {
-          float t0, t1;
-          h = intersect_box(cwbvh_child_box(n, scale, i), br, ray.tmin, hit.t, &t0, &t1);
-        }
-        if (!h) continue;
+        if (meta == 0 || !((box_hits >> i) & 1u)) continue;
         if ((n.imask >> i) & 1u) inner_hits |= 1u << (i ^ oct);
         else prim_hits |= (meta >> 5) << (meta & 31u);
       }
