@@ -11,9 +11,15 @@
 namespace cutrace::cuda {
 
 constexpr int kTraceBlock = 128;
+/// Resident blocks per SM the trace kernels are compiled for (`__launch_bounds__`' second
+/// argument; ptxas caps registers to fit). 1 (no cap) unless a build sets
+/// -DCUTRACE_TRACE_MIN_BLOCKS=N to measure an occupancy/register trade (docs/benchmarks.md).
+#ifndef CUTRACE_TRACE_MIN_BLOCKS
+#define CUTRACE_TRACE_MIN_BLOCKS 1
+#endif
 
 template <class Accel, TriangleAlgo A, bool AnyHit, bool Stats>
-__global__ void __launch_bounds__(kTraceBlock) trace_kernel(typename Accel::View view, const PackedPrim* prims, RebaseFrame rebase,
+__global__ void __launch_bounds__(kTraceBlock, CUTRACE_TRACE_MIN_BLOCKS) trace_kernel(typename Accel::View view, const PackedPrim* prims, RebaseFrame rebase,
                                                              const Ray* rays, uint32_t n, uint32_t image_width, Hit* hits,
                                                              uint8_t* occ, TraversalStats* stats) {
   uint32_t i;
@@ -26,7 +32,7 @@ __global__ void __launch_bounds__(kTraceBlock) trace_kernel(typename Accel::View
 /// Persistent threads: each warp takes the next 32 rays (one atomic per warp) until none are left.
 /// `next` must be 0 at launch.
 template <class Accel, TriangleAlgo A, bool AnyHit>
-__global__ void __launch_bounds__(kTraceBlock) trace_persistent_kernel(typename Accel::View view, const PackedPrim* prims,
+__global__ void __launch_bounds__(kTraceBlock, CUTRACE_TRACE_MIN_BLOCKS) trace_persistent_kernel(typename Accel::View view, const PackedPrim* prims,
                                                                         RebaseFrame rebase, const Ray* rays, uint32_t n, uint32_t image_width,
                                                                         Hit* hits, uint8_t* occ, unsigned long long* next) {
   const uint32_t lane = threadIdx.x & 31u;
