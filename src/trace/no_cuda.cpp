@@ -23,7 +23,7 @@ std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPri
 std::unique_ptr<Walker> make_device_walker(Backend&, const FaceTable&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
-std::unique_ptr<PointEngine> make_cuda_point_engine(PointData) {
+std::unique_ptr<PointEngine> make_cuda_point_engine(PointData, int) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
 

@@ -28,6 +28,6 @@ class PointEngine {
 
 std::unique_ptr<PointEngine> make_cpu_point_engine(PointData data, unsigned threads);
 /// Throws cutrace::Error in a build without CUDA.
-std::unique_ptr<PointEngine> make_cuda_point_engine(PointData data);
+std::unique_ptr<PointEngine> make_cuda_point_engine(PointData data, int device);
 
 }  // namespace cutrace

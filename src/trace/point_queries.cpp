@@ -13,19 +13,13 @@
 namespace cutrace {
 
 PointQueries::PointQueries(const Scene& scene, const TraceOptions& opt) {
-  if (opt.device == DeviceKind::Cuda) {
-    std::string why;
-    if (!cuda_available(&why)) throw Error("CUDA device requested but none is usable: " + why);
-  }
-  if (opt.device_index != 0)  // the point engine has no per-call device scope yet: never a silent cuda:0
-    throw Error("point queries run on " + device_string(opt.device, 0) + " only, not on " +
-                device_string(opt.device, opt.device_index));
+  check_device(opt.device, opt.device_index);
   PointData data;
   BuildOptions build = opt.build;
   build.bvh_builder = BvhBuilder::Sah;
   data.bvh = build_accel(AccelKind::Bvh, scene.packed_primitives(), build);
   data.winding = build_winding_nodes(data.bvh.view_as<BvhView>(data.bvh.blob.data()), data.bvh.prims.data());
-  engine_ = opt.device == DeviceKind::Cuda ? make_cuda_point_engine(std::move(data))
+  engine_ = opt.device == DeviceKind::Cuda ? make_cuda_point_engine(std::move(data), opt.device_index)
                                            : make_cpu_point_engine(std::move(data), opt.threads);
 }
 PointQueries::~PointQueries() = default;

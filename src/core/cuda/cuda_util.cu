@@ -56,6 +56,13 @@ DeviceScope::~DeviceScope() {
   if (cudaGetDevice(&now) == cudaSuccess && now != previous_) cudaSetDevice(previous_);
 }
 
+QuietDeviceScope::QuietDeviceScope(int index) noexcept {
+  switched_ = cudaGetDevice(&previous_) == cudaSuccess && previous_ != index && cudaSetDevice(index) == cudaSuccess;
+}
+QuietDeviceScope::~QuietDeviceScope() {
+  if (switched_) cudaSetDevice(previous_);
+}
+
 void* device_malloc(size_t bytes, const char* what) {
   void* p = nullptr;
   const cudaError_t e = cudaMalloc(&p, bytes);

@@ -34,9 +34,7 @@ class CudaBackend final : public Backend {
   }
   /// Frees the device memory on the device it lives on (no throwing here: plain calls).
   ~CudaBackend() override {
-    int previous = 0;
-    const bool switched = cudaGetDevice(&previous) == cudaSuccess && previous != opt_.device_index &&
-                          cudaSetDevice(opt_.device_index) == cudaSuccess;
+    const cuda::QuietDeviceScope on(opt_.device_index);
     prims_.release();
     blob_.release();
     d_rays_.release();
@@ -45,7 +43,6 @@ class CudaBackend final : public Backend {
     d_stats_.release();
     counter_.release();
     wavefront_ = cuda::WavefrontBuffers{};
-    if (switched) cudaSetDevice(previous);
   }
 
   void closest_hit(const Ray* rays, size_t n, Hit* hits, TraversalStats* stats, TraceTiming& timing) override {

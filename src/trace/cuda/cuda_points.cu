@@ -26,14 +26,23 @@ __global__ void winding_kernel(BvhView view, const WindingNode* wn, const Packed
 
 class CudaPointEngine final : public PointEngine {
  public:
-  explicit CudaPointEngine(PointData d) : d_(std::move(d)) {
-    cuda::require_device();
+  CudaPointEngine(PointData d, int device) : d_(std::move(d)), device_(device) {
+    const cuda::DeviceScope on(device_);
     prims_ = cuda::to_device(d_.bvh.prims, "point-query primitives");
     blob_.allocate(d_.bvh.blob.size_bytes(), "point-query BVH");
     if (d_.bvh.blob.size_bytes()) blob_.upload(d_.bvh.blob.data(), d_.bvh.blob.size_bytes());
     winding_ = cuda::to_device(d_.winding, "winding-number nodes");
     cuda::check(cudaDeviceSynchronize(), "uploading the point-query BVH");
     view_ = d_.bvh.view_as<BvhView>(blob_.get());
+  }
+  /// Frees the device memory on the device it lives on.
+  ~CudaPointEngine() override {
+    const cuda::QuietDeviceScope on(device_);
+    prims_.release();
+    blob_.release();
+    winding_.release();
+    points_.release();
+    out_.release();
   }
 
   void closest(const Vec3f* p, size_t n, PointHit* out, bool on_device, void* stream, TraceTiming& t) override {
@@ -55,6 +64,7 @@ class CudaPointEngine final : public PointEngine {
   template <class T, class Launch>
   void run(const Vec3f* p, size_t n, T* out, bool on_device, void* stream, TraceTiming& t, Launch launch) {
     if (n == 0) return;
+    const cuda::DeviceScope on(device_);
     const cudaStream_t s = static_cast<cudaStream_t>(stream);
     const Vec3f* dp = p;
     T* dout = out;
@@ -77,6 +87,7 @@ class CudaPointEngine final : public PointEngine {
   }
 
   PointData d_;
+  int device_;
   DeviceBuffer<PackedPrim> prims_;
   DeviceBuffer<uint8_t> blob_;
   DeviceBuffer<WindingNode> winding_;
@@ -87,8 +98,8 @@ class CudaPointEngine final : public PointEngine {
 
 }  // namespace
 
-std::unique_ptr<PointEngine> make_cuda_point_engine(PointData data) {
-  return std::make_unique<CudaPointEngine>(std::move(data));
+std::unique_ptr<PointEngine> make_cuda_point_engine(PointData data, int device) {
+  return std::make_unique<CudaPointEngine>(std::move(data), device);
 }
 
 }  // namespace cutrace

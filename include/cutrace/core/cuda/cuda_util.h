@@ -37,6 +37,20 @@ class DeviceScope {
   int previous_ = -1;
 };
 
+/// Makes device `index` current for its lifetime without throwing, for destructors that free
+/// device memory where it lives: if the switch fails, the calls run on the current device.
+class QuietDeviceScope {
+ public:
+  explicit QuietDeviceScope(int index) noexcept;
+  ~QuietDeviceScope();
+  QuietDeviceScope(const QuietDeviceScope&) = delete;
+  QuietDeviceScope& operator=(const QuietDeviceScope&) = delete;
+
+ private:
+  int previous_ = -1;
+  bool switched_ = false;
+};
+
 /// The current device (cudaGetDevice).
 int current_device();
 
