@@ -9,7 +9,7 @@
 add_library(cutrace_third_party STATIC third_party/implementations.cpp)
 target_compile_definitions(cutrace_third_party PUBLIC
   TINYGLTF_NO_STB_IMAGE TINYGLTF_NO_STB_IMAGE_WRITE TINYGLTF_NO_EXTERNAL_IMAGE
-  STBI_WRITE_NO_STDIO STBI_NO_STDIO STBI_ONLY_PNG STBI_ONLY_HDR)
+  STBI_WRITE_NO_STDIO STBI_NO_STDIO STBI_ONLY_PNG STBI_ONLY_JPEG STBI_ONLY_HDR)
 target_link_libraries(cutrace_third_party PRIVATE nlohmann_json::nlohmann_json ZLIB::ZLIB)
 set_target_properties(cutrace_third_party PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
@@ -60,6 +60,7 @@ cutrace_layer(accel DEPS cutrace_geometry)  # header-only
 cutrace_layer(scene
   SOURCES scene/demo_scene.cpp scene/gltf_loader.cpp scene/loader_util.cpp scene/obj_loader.cpp
           scene/ply_loader.cpp scene/procedural.cpp scene/scene.cpp scene/scene_json.cpp
+          scene/texture_store.cpp
   DEPS cutrace_accel
   PRIVATE_DEPS cutrace_third_party nlohmann_json::nlohmann_json)
 

@@ -64,6 +64,10 @@ void render_cuda(const ShadingData& data, const PixelParams& host_params, const 
   auto spheres = cuda::to_device(data.spheres, "spheres");
   auto tri_mat = cuda::to_device(data.tri_material, "triangle materials");
   auto normals = cuda::to_device(data.normals, "shading normals");
+  auto uvs = cuda::to_device(data.uvs, "texture coordinates");
+  auto tangents = cuda::to_device(data.tangents, "tangents");
+  auto texels = cuda::to_device(data.texels, "texture texels");
+  auto textures = cuda::to_device(data.textures, "texture descriptors");
   auto sph_mat = cuda::to_device(data.sphere_material, "sphere materials");
   auto mats = cuda::to_device(data.materials, "materials");
   auto lights = cuda::to_device(data.lights, "lights");
@@ -93,6 +97,10 @@ void render_cuda(const ShadingData& data, const PixelParams& host_params, const 
   shade.spheres = spheres.get();
   shade.tri_material = tri_mat.get();
   shade.normals = data.normals.empty() ? nullptr : normals.get();
+  shade.uvs = data.uvs.empty() ? nullptr : uvs.get();
+  shade.tangents = data.tangents.empty() ? nullptr : tangents.get();
+  shade.textures.texels = data.texels.empty() ? nullptr : texels.get();
+  shade.textures.textures = data.textures.empty() ? nullptr : textures.get();
   shade.sphere_material = sph_mat.get();
   shade.materials = mats.get();
   shade.lights = lights.get();

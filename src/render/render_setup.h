@@ -17,6 +17,11 @@ struct ShadingData {
   std::vector<Sphere> spheres;
   std::vector<uint32_t> tri_material, sphere_material;
   std::vector<Vec3f> normals;        // per-corner shading normals, or empty
+  std::vector<Vec2f> uvs;            // per-corner texture coordinates, or empty
+  std::vector<Vec4f> tangents;       // per-corner tangents, or empty
+  std::vector<uint8_t> texels;       // the scene's TextureStore
+  std::vector<TextureDesc> textures;
+  uint32_t alpha_tested = 0;         // some material is alpha MASK or BLEND
   std::vector<Material> materials;
   std::vector<PointLight> lights;
   Vec3f ambient, background;

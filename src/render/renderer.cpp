@@ -109,6 +109,49 @@ void render_cpu(const ShadingData& data, const PixelParams& P, const RenderOptio
   stats.spp = done;
 }
 
+/// Mean of a colour texture's texels, decoded from sRGB.
+Vec3f mean_texel(const TextureView& tv, uint32_t tex) {
+  const TextureDesc& d = tv.textures[tex];
+  double sum[3] = {0.0, 0.0, 0.0};
+  for (uint32_t y = 0; y < d.height; ++y)
+    for (uint32_t x = 0; x < d.width; ++x) {
+      const Vec4f c = fetch_texel(tv, d, x, y, true);
+      sum[0] += c.x;
+      sum[1] += c.y;
+      sum[2] += c.z;
+    }
+  const double n = double(d.width) * d.height;
+  return Vec3f(float(sum[0] / n), float(sum[1] / n), float(sum[2] / n));
+}
+
+/// Throws Error when a material's texture slot names no texture of the scene, a texture's texels
+/// lie outside the store, or per-corner arrays do not match the triangles.
+void check_textures(const Scene& scene) {
+  const TextureStore& ts = scene.textures;
+  if (ts.names.size() != ts.textures.size()) throw Error("texture store: names and textures differ in number");
+  for (size_t t = 0; t < ts.textures.size(); ++t) {
+    const TextureDesc& d = ts.textures[t];
+    if (d.width == 0 || d.height == 0 || d.offset + uint64_t(d.width) * d.height > ts.texels.size() / 4 ||
+        uint32_t(d.wrap_s) > 2 || uint32_t(d.wrap_t) > 2)
+      throw Error("texture " + std::to_string(t) + " (" + ts.names[t] + "): size, texels or wrap mode out of range");
+  }
+  for (size_t m = 0; m < scene.materials.size(); ++m) {
+    const Material& mat = scene.materials[m];
+    for (const TextureSlot* slot : {&mat.base_color_map, &mat.metal_rough_map, &mat.normal_map, &mat.emissive_map, &mat.occlusion_map})
+      if (slot->used() && slot->texture >= ts.textures.size())
+        throw Error("material " + std::to_string(m) + " (" + (m < scene.material_names.size() ? scene.material_names[m] : std::string()) + "): texture " +
+                    std::to_string(slot->texture) + " does not exist (the scene has " + std::to_string(ts.textures.size()) + ")");
+    if (uint32_t(mat.alpha_mode) > 2) throw Error("material " + std::to_string(m) + ": unknown alpha mode");
+  }
+  const auto corners = [&](size_t n, const char* what) {
+    if (n != 0 && n != scene.indices.size())
+      throw Error(std::string("scene: ") + std::to_string(n) + " " + what + " for " + std::to_string(scene.indices.size()) +
+                  " triangle corners");
+  };
+  corners(scene.uvs.size(), "texture coordinates");
+  corners(scene.tangents.size(), "tangents");
+}
+
 /// Power of a light as its selection weight (luminance of the emitted flux; a directional light's
 /// through a disk of the scene's bounding radius).
 float light_power(const RenderLight& l, float scene_radius) {
@@ -191,9 +234,20 @@ void build_environment(const std::string& path, float intensity, ShadingData& d)
 void build_path_lights(const Scene& scene, const RenderOptions& opt, const Camera& cam, ShadingData& d) {
   std::vector<float> weights;
   const uint32_t nt = scene.num_triangles();
+  // an emissive map scales the emission (textured_emission, per light sample): in the light's power
+  // its mean texel (decoded) stands for it; a black map leaves no light
+  std::vector<float> power_scale(scene.materials.size(), 1.f);
+  for (size_t m = 0; m < scene.materials.size(); ++m) {
+    const Material& mat = scene.materials[m];
+    if (mat.emissive_map.used() && max_component(mat.emission) > 0.f)
+      power_scale[m] = luminance(mat.emission * mean_texel(d.view().textures, mat.emissive_map.texture)) /
+                       std::max(luminance(mat.emission), 1e-30f);
+  }
+  std::vector<float> light_scale;  // per render light: power_scale of its material (1 for other lights)
   for (uint32_t t = 0; t < nt; ++t) {
     const Vec3f e = scene.materials[scene.tri_material[t]].emission;
-    if (!(max_component(e) > 0.f)) continue;
+    const float scale = power_scale[scene.tri_material[t]];
+    if (!(max_component(e) > 0.f) || !(scale > 0.f)) continue;
     const PackedTriangle& tri = d.tris[t];
     RenderLight l;
     l.kind = LightKind::Triangle;
@@ -207,6 +261,7 @@ void build_path_lights(const Scene& scene, const RenderOptions& opt, const Camer
     l.n = normalize(c);
     l.radiance = e;
     d.render_lights.push_back(l);
+    light_scale.push_back(scale);
   }
   const bool any_emitter = !d.render_lights.empty();
   const bool env = !opt.env_map.empty() || max_component(scene.background) > 0.f;
@@ -245,7 +300,8 @@ void build_path_lights(const Scene& scene, const RenderOptions& opt, const Camer
     d.render_lights.push_back(l);
   }
   const float radius = 0.5f * length(scene.bounds().extent());
-  for (const RenderLight& l : d.render_lights) weights.push_back(light_power(l, radius));
+  light_scale.resize(d.render_lights.size(), 1.f);
+  for (size_t i = 0; i < d.render_lights.size(); ++i) weights.push_back(light_power(d.render_lights[i], radius) * light_scale[i]);
   double total = 0.0;
   for (float w : weights) total += w;
   if (!d.render_lights.empty() && !(total > 0.0)) throw Error("every light of the scene has zero power");
@@ -276,6 +332,12 @@ ShadingView ShadingData::view() const {
   v.spheres = spheres.data();
   v.tri_material = tri_material.data();
   v.normals = normals.empty() ? nullptr : normals.data();
+  v.uvs = uvs.empty() ? nullptr : uvs.data();
+  v.tangents = tangents.empty() ? nullptr : tangents.data();
+  v.textures.texels = texels.empty() ? nullptr : texels.data();
+  v.textures.textures = textures.empty() ? nullptr : textures.data();
+  v.textures.count = static_cast<uint32_t>(textures.size());
+  v.alpha_tested = alpha_tested;
   v.sphere_material = sphere_material.data();
   v.materials = materials.data();
   v.lights = lights.data();
@@ -374,6 +436,12 @@ ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera
   d.spheres = scene.spheres;
   d.tri_material = scene.tri_material;
   if (scene.normals.size() == scene.indices.size()) d.normals = scene.normals;
+  check_textures(scene);
+  if (scene.uvs.size() == scene.indices.size()) d.uvs = scene.uvs;
+  if (scene.tangents.size() == scene.indices.size()) d.tangents = scene.tangents;
+  d.texels = scene.textures.texels;
+  d.textures = scene.textures.textures;
+  for (const Material& m : scene.materials) d.alpha_tested |= m.alpha_mode != AlphaMode::Opaque ? 1u : 0u;
   d.sphere_material = scene.sphere_material;
   d.materials = scene.materials;
   if (opt.integrator == Integrator::Whitted)

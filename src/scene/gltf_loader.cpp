@@ -6,7 +6,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
+#include <optional>
 
 #include "cutrace/core/error.h"
 #include "cutrace/core/file_io.h"
@@ -48,9 +50,28 @@ struct SandboxedFiles {
   }
 };
 
-/// Images are never decoded (the Whitted material has no textures).
-bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int, void*) {
+/// tinygltf's image callback: keeps the encoded bytes of embedded images (data URIs, GLB buffer
+/// views) undecoded; GltfReader decodes the images materials use (TextureStore::add_image).
+/// External images keep their URI (TINYGLTF_NO_EXTERNAL_IMAGE) and are read by GltfReader.
+bool keep_image_bytes(tinygltf::Image* image, const int, std::string*, std::string*, int, int, const unsigned char* bytes,
+                      int size, void*) {
+  if (bytes && size > 0) image->image.assign(bytes, bytes + size);
   return true;
+}
+
+/// A URI's %XX escapes decoded (glTF URIs are URI-encoded: "my%20texture.png").
+std::string uri_decode(const std::string& uri) {
+  std::string out;
+  for (size_t i = 0; i < uri.size(); ++i) {
+    const auto hex = [](char c) { return c >= '0' && c <= '9' ? c - '0' : (c >= 'a' && c <= 'f' ? c - 'a' + 10 : (c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1)); };
+    if (uri[i] == '%' && i + 2 < uri.size() && hex(uri[i + 1]) >= 0 && hex(uri[i + 2]) >= 0) {
+      out.push_back(char(hex(uri[i + 1]) * 16 + hex(uri[i + 2])));
+      i += 2;
+    } else {
+      out.push_back(uri[i]);
+    }
+  }
+  return out;
 }
 
 /// The triangles a glTF file may expand to when nodes share meshes (flattened instances).
@@ -100,7 +121,8 @@ struct AccessorData {
 
 class GltfReader {
  public:
-  GltfReader(const std::string& path, const tinygltf::Model& model) : path_(path), model_(model) {}
+  GltfReader(const std::string& path, const std::string& folder, const tinygltf::Model& model)
+      : path_(path), folder_(folder), model_(model) {}
 
   Scene read() {
     add_materials();
@@ -111,6 +133,10 @@ class GltfReader {
     place_lights_ = true;  // the one walk that builds the scene also places its KHR_lights_punctual lights
     for_each_mesh_use(scene, [this](int mesh, const detail::Affine& xf) { add_mesh(mesh, xf); });
     place_lights_ = false;
+    // per-corner arrays cover every triangle: zeros ("none") after the last primitive that had them
+    if (!scene_.uvs.empty()) scene_.uvs.resize(scene_.indices.size());
+    if (!scene_.normals.empty()) scene_.normals.resize(scene_.indices.size());
+    if (!scene_.tangents.empty()) scene_.tangents.resize(scene_.indices.size());
     detail::finalize_mesh(&scene_);
     return std::move(scene_);
   }
@@ -134,50 +160,168 @@ class GltfReader {
     return v.IsNumber() ? v.GetNumberAsDouble() : fallback;
   }
 
-  /// glTF metallic-roughness onto Material: diffuse = base colour × (1 − metallic); a metal
-  /// (metallic > 0.5) reflects its base colour with Schlick's Fresnel — a mirror when smooth
-  /// (roughness < 0.5, as Whitted can show it), else the specular lobe —, a dielectric reflects
-  /// F0 = 0.04; roughness = roughnessFactor (the path tracer's GGX α = r²; the Phong exponent
-  /// follows for Whitted); KHR_materials_transmission makes it glass tinted by the base colour,
-  /// with KHR_materials_ior's index (default 1.5); emissiveFactor × KHR_materials_emissive_strength
-  /// → emission.
+  /// glTF metallic-roughness onto Material (apply_metal_rough in scene/material.h: diffuse, a
+  /// metal's mirror or specular lobe, F0 = 0.04, roughness, KHR_materials_transmission's glass
+  /// with KHR_materials_ior's index, default 1.5); emissiveFactor × KHR_materials_emissive_strength
+  /// → emission; alphaMode and alphaCutoff; the texture maps (read_texture_slot).
   void add_materials() {
     for (size_t i = 0; i < model_.materials.size(); ++i) {
       const tinygltf::Material& g = model_.materials[i];
       const tinygltf::PbrMetallicRoughness& pbr = g.pbrMetallicRoughness;
+      const std::string where = "material " + std::to_string(i);
       Material m;
       Vec3f base(1.f);
       if (pbr.baseColorFactor.size() >= 3)
         base = Vec3f(float(pbr.baseColorFactor[0]), float(pbr.baseColorFactor[1]), float(pbr.baseColorFactor[2]));
-      const float metallic = std::fmin(1.f, std::fmax(0.f, float(pbr.metallicFactor)));
-      const float rough = std::fmin(1.f, std::fmax(0.f, float(pbr.roughnessFactor)));
-      m.diffuse = base * (1.f - metallic);
-      m.roughness = rough;
-      const float alpha = std::fmax(rough * rough, 1e-3f);
-      m.shininess = std::fmin(1e4f, 2.f / (alpha * alpha) - 2.f);
-      if (metallic > 0.5f && rough < 0.5f) {
-        m.mirror = base;
-        m.fresnel_mirror = 1;
-      } else {
-        m.specular = metallic > 0.5f ? base : Vec3f(0.04f);
-      }
+      if (pbr.baseColorFactor.size() == 4) m.alpha = float(pbr.baseColorFactor[3]);
+      m.metal_rough = 1;
+      m.base_color = base;
+      m.metallic = std::fmin(1.f, std::fmax(0.f, float(pbr.metallicFactor)));
       const float transmission = float(extension_number(g, "KHR_materials_transmission", "transmissionFactor", 0.0));
       if (transmission > 0.f) {
-        m.transmission = base * std::fmin(1.f, transmission);
+        m.transmission_factor = std::fmin(1.f, transmission);
         m.ior = float(extension_number(g, "KHR_materials_ior", "ior", 1.5));
-        if (!(m.ior >= 1.f && m.ior < 10.f)) fail("material " + std::to_string(i) + ": KHR_materials_ior ior must be in [1, 10)");
-        m.mirror = Vec3f(0.f);
-        m.diffuse = Vec3f(0.f);
+        if (!(m.ior >= 1.f && m.ior < 10.f)) fail(where + ": KHR_materials_ior ior must be in [1, 10)");
       }
+      apply_metal_rough(m, base, m.metallic, float(pbr.roughnessFactor));
       if (g.emissiveFactor.size() == 3)
         m.emission = Vec3f(float(g.emissiveFactor[0]), float(g.emissiveFactor[1]), float(g.emissiveFactor[2])) *
                      float(extension_number(g, "KHR_materials_emissive_strength", "emissiveStrength", 1.0));
+      if (g.alphaMode == "MASK") m.alpha_mode = AlphaMode::Mask;
+      else if (g.alphaMode == "BLEND") m.alpha_mode = AlphaMode::Blend;
+      else if (g.alphaMode != "OPAQUE") fail(where + ": alphaMode '" + g.alphaMode + "' (expected OPAQUE, MASK or BLEND)");
+      m.alpha_cutoff = float(g.alphaCutoff);
+      if (!std::isfinite(m.alpha) || !std::isfinite(m.alpha_cutoff) || !(m.alpha_cutoff >= 0.f))
+        fail(where + ": baseColorFactor alpha and alphaCutoff must be finite, the cutoff >= 0");
+      m.base_color_map = read_texture_slot(pbr.baseColorTexture.index, pbr.baseColorTexture.texCoord,
+                                           pbr.baseColorTexture.extensions, where + " baseColorTexture");
+      m.metal_rough_map = read_texture_slot(pbr.metallicRoughnessTexture.index, pbr.metallicRoughnessTexture.texCoord,
+                                            pbr.metallicRoughnessTexture.extensions, where + " metallicRoughnessTexture");
+      m.normal_map = read_texture_slot(g.normalTexture.index, g.normalTexture.texCoord, g.normalTexture.extensions,
+                                       where + " normalTexture");
+      m.normal_scale = float(g.normalTexture.scale);
+      m.emissive_map = read_texture_slot(g.emissiveTexture.index, g.emissiveTexture.texCoord, g.emissiveTexture.extensions,
+                                         where + " emissiveTexture");
+      m.occlusion_map = read_texture_slot(g.occlusionTexture.index, g.occlusionTexture.texCoord,
+                                          g.occlusionTexture.extensions, where + " occlusionTexture");
+      m.occlusion_strength = float(g.occlusionTexture.strength);
+      if (!std::isfinite(m.normal_scale) || !std::isfinite(m.occlusion_strength))
+        fail(where + ": normalTexture scale and occlusionTexture strength must be finite");
       // names must be unique: an unnamed or repeated one gets its index
       std::string name = g.name.empty() ? "material" + std::to_string(i) : g.name;
       if (std::find(scene_.material_names.begin(), scene_.material_names.end(), name) != scene_.material_names.end())
         name += "#" + std::to_string(i);
       material_index_.push_back(scene_.add_material(name, m));
     }
+  }
+
+  /// A material's texture reference (`index` −1: none): the texture, decoded on first use, and
+  /// its KHR_texture_transform (offset, rotation, scale) as the slot's coordinate map. Only
+  /// TEXCOORD_0 is read; a reference to another set is refused.
+  TextureSlot read_texture_slot(int index, int tex_coord, const tinygltf::ExtensionMap& ext, const std::string& where) {
+    TextureSlot slot;
+    if (index < 0) return slot;
+    const auto xf = ext.find("KHR_texture_transform");
+    if (xf != ext.end() && xf->second.IsObject()) {
+      const tinygltf::Value& v = xf->second;
+      const auto pair = [&](const char* key, double fallback, double out[2]) {
+        out[0] = out[1] = fallback;
+        if (!v.Has(key)) return;
+        const tinygltf::Value& a = v.Get(key);
+        if (!a.IsArray() || a.ArrayLen() != 2 || !a.Get(0).IsNumber() || !a.Get(1).IsNumber())
+          fail(where + ": KHR_texture_transform " + key + " must be two numbers");
+        out[0] = a.Get(0).GetNumberAsDouble();
+        out[1] = a.Get(1).GetNumberAsDouble();
+      };
+      double offset[2], scale[2];
+      pair("offset", 0.0, offset);
+      pair("scale", 1.0, scale);
+      const double r = v.Has("rotation") && v.Get("rotation").IsNumber() ? v.Get("rotation").GetNumberAsDouble() : 0.0;
+      if (v.Has("texCoord") && v.Get("texCoord").IsNumber()) tex_coord = int(v.Get("texCoord").GetNumberAsDouble());
+      // uv' = T · R · S · uv (the extension's matrix order)
+      const double c = std::cos(r), s = std::sin(r);
+      const double m[6] = {c * scale[0], s * scale[1], offset[0], -s * scale[0], c * scale[1], offset[1]};
+      for (int k = 0; k < 6; ++k) {
+        if (!std::isfinite(m[k])) fail(where + ": KHR_texture_transform must be finite");
+        slot.xf[k] = float(m[k]);
+      }
+    }
+    if (tex_coord != 0) fail(where + ": texCoord " + std::to_string(tex_coord) + " (only TEXCOORD_0 is supported)");
+    slot.texture = texture(index, where);
+    return slot;
+  }
+
+  /// The store's texture for glTF texture `index` (its image decoded once, its sampler's wrap
+  /// modes and magnification filter).
+  uint32_t texture(int index, const std::string& where) {
+    if (index < 0 || size_t(index) >= model_.textures.size())
+      fail(where + ": texture " + std::to_string(index) + " does not exist (the file has " +
+           std::to_string(model_.textures.size()) + ")");
+    texture_index_.resize(model_.textures.size(), kNoTexture);
+    uint32_t& cached = texture_index_[size_t(index)];
+    if (cached != kNoTexture) return cached;
+    const tinygltf::Texture& t = model_.textures[size_t(index)];
+    const std::string what = where + ": texture " + std::to_string(index);
+    if (t.source < 0 || size_t(t.source) >= model_.images.size())
+      fail(what + ": image " + std::to_string(t.source) + " does not exist (the file has " +
+           std::to_string(model_.images.size()) + ")");
+    const auto wrap = [&](int mode) {
+      if (mode == TINYGLTF_TEXTURE_WRAP_REPEAT) return TextureWrap::Repeat;
+      if (mode == TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE) return TextureWrap::ClampToEdge;
+      if (mode == TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT) return TextureWrap::MirroredRepeat;
+      fail(what + ": sampler wrap mode " + std::to_string(mode) + " (expected 10497, 33071 or 33648)");
+    };
+    TextureWrap ws = TextureWrap::Repeat, wt = TextureWrap::Repeat;
+    bool nearest = false;
+    if (t.sampler >= 0) {
+      const tinygltf::Sampler& smp = at(model_.samplers, t.sampler, "sampler");
+      ws = wrap(smp.wrapS);
+      wt = wrap(smp.wrapT);
+      nearest = smp.magFilter == TINYGLTF_TEXTURE_FILTER_NEAREST;
+    }
+    const Image img = image(t.source, what);
+    cached = scene_.textures.add_texture(img.offset, img.width, img.height, ws, wt, nearest, img.name);
+    return cached;
+  }
+
+  struct Image {
+    uint64_t offset;
+    uint32_t width, height;
+    std::string name;
+  };
+
+  /// glTF image `index`, decoded into the store on first use: embedded bytes (data URI, buffer
+  /// view) or the file its URI names inside the glTF file's folder.
+  Image image(int index, const std::string& what) {
+    images_.resize(model_.images.size());
+    std::optional<Image>& cached = images_[size_t(index)];
+    if (cached) return *cached;
+    const tinygltf::Image& im = model_.images[size_t(index)];
+    Image out;
+    std::string bytes;
+    if (!im.image.empty()) {
+      out.name = path_ + " image " + std::to_string(index);
+      bytes.assign(im.image.begin(), im.image.end());
+    } else if (!im.uri.empty()) {
+      const std::string file = detail::resolve_path(folder_, uri_decode(im.uri));
+      out.name = file;
+      if (!detail::is_inside_folder(folder_, file))
+        fail(what + ": refusing to read image '" + im.uri + "': outside the scene folder");
+      try {
+        bytes = read_file_string(file);
+      } catch (const Error& e) {
+        fail(what + ": " + e.what());
+      }
+    } else {
+      fail(what + ": image " + std::to_string(index) + " has neither data nor a URI");
+    }
+    try {
+      out.offset = scene_.textures.add_image(bytes, out.name, &out.width, &out.height);
+    } catch (const Error& e) {
+      fail(what + ": " + e.what());
+    }
+    cached = out;
+    return out;
   }
 
   static detail::Affine local_transform(const tinygltf::Node& n) {
@@ -330,8 +474,83 @@ class GltfReader {
           prim.indices >= 0 ? indices(prim.indices, pos.count, where) : sequence(pos.count, where);
       const uint32_t mat = prim.material >= 0 ? at(material_index_, prim.material, "material")
                                               : scene_.add_material("default", Material{});
+      add_corner_attributes(prim, idx, pos.count, xf, mat, where);
       for (uint32_t i : idx) scene_.indices.push_back(base + i);
       scene_.tri_material.insert(scene_.tri_material.end(), idx.size() / 3, mat);
+    }
+  }
+
+  /// The per-corner attributes of a primitive's triangles `idx` (before they are appended):
+  /// TEXCOORD_0 (float, or normalized unsigned byte / short), NORMAL and TANGENT, transformed like
+  /// the positions. A textured material on a primitive without TEXCOORD_0 is refused.
+  void add_corner_attributes(const tinygltf::Primitive& prim, const std::vector<uint32_t>& idx, size_t num_vertices,
+                             const detail::Affine& xf, uint32_t mat, const std::string& where) {
+    const size_t corners = scene_.indices.size();
+    const auto find = [&](const char* name) {
+      const auto it = prim.attributes.find(name);
+      return it == prim.attributes.end() ? -1 : it->second;
+    };
+    const auto check_count = [&](const AccessorData& a, const char* name) {
+      if (a.count != num_vertices)
+        fail(where + ": " + name + " has " + std::to_string(a.count) + " elements for " + std::to_string(num_vertices) + " vertices");
+    };
+    const int uv = find("TEXCOORD_0");
+    if (uv >= 0) {
+      const tinygltf::Accessor& acc = at(model_.accessors, uv, "accessor");
+      const int ct = acc.componentType;
+      if (ct != TINYGLTF_COMPONENT_TYPE_FLOAT && !(acc.normalized && (ct == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE ||
+                                                                     ct == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT)))
+        fail(where + ": TEXCOORD_0 must be float or normalized unsigned byte / short");
+      const AccessorData a = accessor(uv, ct, TINYGLTF_TYPE_VEC2, where + " TEXCOORD_0");
+      check_count(a, "TEXCOORD_0");
+      scene_.uvs.resize(corners);
+      for (uint32_t i : idx) {
+        const unsigned char* p = a.data + size_t(i) * a.stride;
+        float c[2];
+        for (int k = 0; k < 2; ++k) {
+          if (ct == TINYGLTF_COMPONENT_TYPE_FLOAT) {
+            std::memcpy(&c[k], p + 4 * k, 4);
+          } else if (ct == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE) {
+            c[k] = p[k] / 255.f;
+          } else {
+            uint16_t u16;
+            std::memcpy(&u16, p + 2 * k, 2);
+            c[k] = u16 / 65535.f;
+          }
+        }
+        scene_.uvs.push_back(Vec2f{c[0], c[1]});
+      }
+    } else if (scene_.materials[mat].has_textures()) {
+      fail(where + ": its material " + scene_.material_names[mat] + " has textures but the primitive has no TEXCOORD_0");
+    }
+    const int nrm = find("NORMAL");
+    if (nrm >= 0) {
+      const AccessorData a = accessor(nrm, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, where + " NORMAL");
+      check_count(a, "NORMAL");
+      scene_.normals.resize(corners);
+      for (uint32_t i : idx) {
+        float c[3];
+        std::memcpy(c, a.data + size_t(i) * a.stride, sizeof c);
+        const Vec3f n = xf.apply_normal(Vec3f(c[0], c[1], c[2]));
+        scene_.normals.push_back(is_finite(n) ? n : Vec3f(0.f));
+      }
+    }
+    const int tan = find("TANGENT");
+    if (tan >= 0) {
+      const AccessorData a = accessor(tan, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, where + " TANGENT");
+      check_count(a, "TANGENT");
+      // a mirroring transform flips the bitangent's side relative to normal × tangent
+      const double det = xf.m[0][0] * (xf.m[1][1] * xf.m[2][2] - xf.m[1][2] * xf.m[2][1]) -
+                         xf.m[0][1] * (xf.m[1][0] * xf.m[2][2] - xf.m[1][2] * xf.m[2][0]) +
+                         xf.m[0][2] * (xf.m[1][0] * xf.m[2][1] - xf.m[1][1] * xf.m[2][0]);
+      scene_.tangents.resize(corners);
+      for (uint32_t i : idx) {
+        float c[4];
+        std::memcpy(c, a.data + size_t(i) * a.stride, sizeof c);
+        const Vec3f t = xf.apply_vector(Vec3f(c[0], c[1], c[2]));
+        const float w = (c[3] < 0.f) != (det < 0.0) ? -1.f : 1.f;
+        scene_.tangents.push_back(is_finite(t) ? Vec4f{t.x, t.y, t.z, w} : Vec4f{});
+      }
     }
   }
 
@@ -370,9 +589,12 @@ class GltfReader {
   }
 
   const std::string& path_;
+  const std::string& folder_;  // external images are read from here only
   const tinygltf::Model& model_;
   Scene scene_;
   std::vector<uint32_t> material_index_;  // glTF material → index in scene_.materials
+  std::vector<uint32_t> texture_index_;   // glTF texture → index in scene_.textures (kNoTexture: not yet)
+  std::vector<std::optional<Image>> images_;  // glTF image → where its texels are (once decoded)
   std::vector<bool> visited_;
   bool place_lights_ = false;  ///< for_each_node_mesh also adds the nodes' lights (the scene-building walk only)
 };
@@ -392,7 +614,7 @@ Scene load_gltf_from_memory(std::string_view data, const std::string& path, cons
   tinygltf::TinyGLTF gltf;
   gltf.SetFsCallbacks(
       {&SandboxedFiles::exists, &SandboxedFiles::expand, &SandboxedFiles::read, &SandboxedFiles::write, &files});
-  gltf.SetImageLoader(&skip_image, nullptr);
+  gltf.SetImageLoader(&keep_image_bytes, nullptr);
   tinygltf::Model model;
   std::string err, warn;
   const auto* bytes = reinterpret_cast<const unsigned char*>(data.data());
@@ -404,7 +626,7 @@ Scene load_gltf_from_memory(std::string_view data, const std::string& path, cons
     while (!msg.empty() && (msg.back() == '\n' || msg.back() == ' ')) msg.pop_back();
     throw Error(path, 0, "glTF: " + (msg.empty() ? std::string("cannot be parsed") : msg));
   }
-  return GltfReader(path, model).read();
+  return GltfReader(path, folder, model).read();
 }
 
 }  // namespace cutrace

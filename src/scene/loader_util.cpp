@@ -140,24 +140,36 @@ Vec3f Affine::apply(Vec3f p) const {
   return Vec3f(float(out[0]), float(out[1]), float(out[2]));
 }
 
+Vec3f Affine::apply_vector(Vec3f d) const {
+  double out[3];
+  for (int i = 0; i < 3; ++i) out[i] = m[i][0] * d.x + m[i][1] * d.y + m[i][2] * d.z;
+  return Vec3f(float(out[0]), float(out[1]), float(out[2]));
+}
+
+Vec3f Affine::apply_normal(Vec3f n) const {
+  if (n.x == 0.f && n.y == 0.f && n.z == 0.f) return n;
+  // normals transform by the inverse transpose of the linear part: its cofactor matrix
+  double r[3];
+  for (int i = 0; i < 3; ++i) {
+    const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
+    double acc = 0.0;
+    for (int j = 0; j < 3; ++j) {
+      const int j1 = (j + 1) % 3, j2 = (j + 2) % 3;
+      acc += (m[i1][j1] * m[i2][j2] - m[i1][j2] * m[i2][j1]) * n[j];
+    }
+    r[i] = acc;
+  }
+  const double l = std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+  return l > 0.0 ? Vec3f(float(r[0] / l), float(r[1] / l), float(r[2] / l)) : Vec3f(0.f);
+}
+
 void transform_scene(Scene* scene, const Affine& xf) {
   for (Vec3f& p : scene->positions) p = xf.apply(p);
   for (Sphere& s : scene->spheres) s.center = xf.apply(s.center);
-  if (scene->normals.empty()) return;
-  // normals transform by the inverse transpose of the linear part: its cofactor matrix
-  const double(*m)[4] = xf.m;
-  double c[3][3];
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) {
-      const int i1 = (i + 1) % 3, i2 = (i + 2) % 3, j1 = (j + 1) % 3, j2 = (j + 2) % 3;
-      c[i][j] = m[i1][j1] * m[i2][j2] - m[i1][j2] * m[i2][j1];
-    }
-  for (Vec3f& n : scene->normals) {
-    if (n.x == 0.f && n.y == 0.f && n.z == 0.f) continue;
-    double r[3];
-    for (int i = 0; i < 3; ++i) r[i] = c[i][0] * n.x + c[i][1] * n.y + c[i][2] * n.z;
-    const double l = std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
-    n = l > 0.0 ? Vec3f(float(r[0] / l), float(r[1] / l), float(r[2] / l)) : Vec3f(0.f);
+  for (Vec3f& n : scene->normals) n = xf.apply_normal(n);
+  for (Vec4f& t : scene->tangents) {  // directions in the surface: the linear part
+    const Vec3f d = xf.apply_vector(Vec3f(t.x, t.y, t.z));
+    t = Vec4f{d.x, d.y, d.z, t.w};
   }
 }
 
@@ -192,11 +204,15 @@ void finalize_mesh(Scene* scene) {
     for (int k = 0; k < 3; ++k) {
       idx[3 * out + k] = v[k];
       if (!scene->normals.empty()) scene->normals[3 * out + k] = scene->normals[3 * t + k];
+      if (!scene->uvs.empty()) scene->uvs[3 * out + k] = scene->uvs[3 * t + k];
+      if (!scene->tangents.empty()) scene->tangents[3 * out + k] = scene->tangents[3 * t + k];
     }
     scene->tri_material[out++] = scene->tri_material[t];
   }
   idx.resize(3 * out);
   if (!scene->normals.empty()) scene->normals.resize(3 * out);
+  if (!scene->uvs.empty()) scene->uvs.resize(3 * out);
+  if (!scene->tangents.empty()) scene->tangents.resize(3 * out);
   scene->tri_material.resize(out);
   scene->stats.nonfinite_vertices += nonfinite;
 }

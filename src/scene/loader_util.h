@@ -78,9 +78,14 @@ struct Affine {
   Affine operator*(const Affine& b) const;
   /// The transformed point.
   Vec3f apply(Vec3f p) const;
+  /// The transformed direction (the linear part only).
+  Vec3f apply_vector(Vec3f d) const;
+  /// The transformed unit normal (inverse transpose of the linear part, renormalised); zero stays zero.
+  Vec3f apply_normal(Vec3f n) const;
 };
 
-/// Applies `xf` to every vertex of `scene` and to the centres of its spheres (radii unchanged).
+/// Applies `xf` to every vertex of `scene`, its corner normals and tangents, and to the centres of
+/// its spheres (radii unchanged).
 void transform_scene(Scene* scene, const Affine& xf);
 
 /// Finishes the mesh a loader produced: drops the triangles that use a vertex with NaN/Inf

@@ -1,5 +1,8 @@
 // Wavefront OBJ + MTL loader: the whole file is read into memory and parsed line by line with
-// std::from_chars; faces are fan-triangulated and materials mapped onto the Whitted material.
+// std::from_chars; faces are fan-triangulated and materials mapped onto the material model
+// (texture maps decoded into the scene's TextureStore).
+#include <algorithm>
+#include <cmath>
 #include <unordered_map>
 
 #include "cutrace/core/error.h"
@@ -36,8 +39,9 @@ struct MtlEntry {
 /// name wins).
 class MtlParser {
  public:
-  MtlParser(std::string path, Scene* scene, std::unordered_map<std::string, uint32_t>* by_name)
-      : path_(std::move(path)), scene_(scene), by_name_(by_name) {}
+  /// `sandbox`: the folder texture files must lie in (the OBJ file's).
+  MtlParser(std::string path, std::string sandbox, Scene* scene, std::unordered_map<std::string, uint32_t>* by_name)
+      : path_(std::move(path)), sandbox_(std::move(sandbox)), scene_(scene), by_name_(by_name) {}
 
   void parse(std::string_view text) {
     detail::LineCursor lines(text);
@@ -75,8 +79,16 @@ class MtlParser {
         const std::string_view tok = detail::next_token(&rest);
         if (!detail::parse_int(tok, &v) || !detail::trim(rest).empty()) fail("malformed illum value");
         current_.illum = static_cast<int>(v);
+      } else if (key == "map_Kd") {
+        entry(key)->base_color_map = texture_map(key, rest, false);
+      } else if (key == "map_Ke") {
+        entry(key)->emissive_map = texture_map(key, rest, false);
+      } else if (key == "norm" || key == "map_norm") {
+        entry(key)->normal_map = texture_map(key, rest, false);
+      } else if (key == "map_bump" || key == "bump" || key == "map_Bump") {
+        entry(key)->normal_map = texture_map(key, rest, true);
       }
-      // other statements (Ka, Tr, map_*, bump, ...) carry nothing the Whitted material uses
+      // other statements (Ka, Tr, map_Ks, map_d, ...) carry nothing the material model uses
     }
     finish();
   }
@@ -114,6 +126,67 @@ class MtlParser {
     return Vec3f(c[0], c[1], c[2]);
   }
 
+  /// A texture statement: options -o, -s (offset and scale of u and v), -clamp on|off and, for bump
+  /// maps, -bm (the bump multiplier), then the file name (relative to the MTL file; spaces
+  /// allowed). Bump maps become normal maps (TextureStore::add_bump_image). OBJ's v points up the
+  /// image; the slot's transform works on the flipped coordinates the scene stores.
+  TextureSlot texture_map(std::string_view key, std::string_view rest, bool bump) {
+    const std::string k(key);
+    float offset[2] = {0.f, 0.f}, scale[2] = {1.f, 1.f}, bm = 1.f;
+    bool clamp = false;
+    rest = detail::trim(rest);
+    while (!rest.empty() && rest.front() == '-') {
+      std::string_view probe = rest;
+      const std::string_view opt = detail::next_token(&probe);
+      rest = probe;
+      if (opt == "-o" || opt == "-s") {
+        float* out = opt == "-o" ? offset : scale;
+        for (int n = 0; n < 3; ++n) {  // u [v [w]]: w is ignored
+          std::string_view look = rest;
+          float x;
+          if (!detail::parse_float(detail::next_token(&look), &x)) {
+            if (n == 0) fail(k + ": " + std::string(opt) + " needs a number");
+            break;
+          }
+          if (n < 2) out[n] = x;
+          rest = look;
+        }
+      } else if (opt == "-clamp") {
+        const std::string_view v = detail::next_token(&rest);
+        if (v != "on" && v != "off") fail(k + ": -clamp must be on or off");
+        clamp = v == "on";
+      } else if (opt == "-bm" && bump) {
+        if (!detail::parse_float(detail::next_token(&rest), &bm) || !std::isfinite(bm)) fail(k + ": -bm needs a number");
+      } else {
+        fail(k + ": option " + std::string(opt) + " is not supported (only -o, -s, -clamp" + (bump ? ", -bm" : "") + ")");
+      }
+      rest = detail::trim(rest);
+    }
+    const std::string file_name(detail::trim(rest));
+    if (file_name.empty()) fail(k + " without a file name");
+    const std::string file = detail::resolve_path(detail::parent_folder(path_), file_name);
+    if (!detail::is_inside_folder(sandbox_, file))
+      fail(k + ": refusing to read '" + file_name + "': outside the scene folder " + sandbox_);
+    for (float x : {offset[0], offset[1], scale[0], scale[1]})
+      if (!std::isfinite(x)) fail(k + ": -o and -s must be finite");
+    uint32_t w = 0, h = 0;
+    uint64_t texel_offset = 0;
+    try {
+      const std::string bytes = read_file_string(file);
+      texel_offset = bump ? scene_->textures.add_bump_image(bytes, file, bm, &w, &h)
+                          : scene_->textures.add_image(bytes, file, &w, &h);
+    } catch (const Error& e) {
+      fail(k + ": " + e.what());
+    }
+    const TextureWrap wrap = clamp ? TextureWrap::ClampToEdge : TextureWrap::Repeat;
+    TextureSlot slot;
+    slot.texture = scene_->textures.add_texture(texel_offset, w, h, wrap, wrap, false, file);
+    // u' = s u + o; in the flipped v_f = 1 − v: v_f' = s v_f + (1 − s − o)
+    const float xf[6] = {scale[0], 0.f, offset[0], 0.f, scale[1], 1.f - scale[1] - offset[1]};
+    std::copy(xf, xf + 6, slot.xf);
+    return slot;
+  }
+
   void finish() {
     if (!open_) return;
     if (by_name_->count(current_.name) == 0)
@@ -121,7 +194,7 @@ class MtlParser {
     open_ = false;
   }
 
-  std::string path_;
+  std::string path_, sandbox_;
   Scene* scene_;
   std::unordered_map<std::string, uint32_t>* by_name_;
   MtlEntry current_;
@@ -144,6 +217,8 @@ class ObjParser {
         vertex(rest);
       } else if (key == "vn") {
         normal(rest);
+      } else if (key == "vt") {
+        tex_coord(rest);
       } else if (key == "f") {
         face(rest);
       } else if (key == "usemtl") {
@@ -151,10 +226,16 @@ class ObjParser {
       } else if (key == "mtllib") {
         material_library(rest);
       }
-      // vt (texture coordinates are not used), o, g, s and other statements ignored
+      // o, g, s and other statements ignored
     }
     check_forward(forward_vertex_, scene_.positions.size(), "vertex");
     check_forward(forward_normal_, normals_.size(), "normal");
+    check_forward(forward_uv_, uvs_.size(), "texture coordinate");
+    if (any_uv_) {  // corner texture coordinates, flipped to the image's top-left origin
+      scene_.uvs.resize(corner_uv_.size());
+      for (size_t k = 0; k < corner_uv_.size(); ++k)
+        scene_.uvs[k] = corner_uv_[k] == UINT32_MAX ? Vec2f{} : Vec2f{uvs_[corner_uv_[k]].x, 1.f - uvs_[corner_uv_[k]].y};
+    }
     if (any_normal_) {  // corner normals, now that every vn is known
       scene_.normals.resize(corner_normal_.size());
       for (size_t k = 0; k < corner_normal_.size(); ++k) {
@@ -180,6 +261,14 @@ class ObjParser {
     return Vec3f(c[0], c[1], c[2]);
   }
   void vertex(std::string_view rest) { scene_.positions.push_back(three_numbers(rest, "vertex")); }
+  /// `vt u [v [w]]` (v defaults to 0; w is ignored).
+  void tex_coord(std::string_view rest) {
+    Vec2f t;
+    const std::string_view u = detail::next_token(&rest), v = detail::next_token(&rest);
+    if (!detail::parse_float(u, &t.x)) fail(u.empty() ? "texture coordinate needs a number" : "malformed number '" + std::string(u) + "'");
+    if (!v.empty() && !detail::parse_float(v, &t.y)) fail("malformed number '" + std::string(v) + "'");
+    uvs_.push_back(t);
+  }
   void normal(std::string_view rest) { normals_.push_back(three_numbers(rest, "normal")); }
 
   static std::string plural(const char* what) { return std::string(what) == "vertex" ? "vertices" : std::string(what) + "s"; }
@@ -215,8 +304,9 @@ class ObjParser {
   }
 
   /// Index of the position that face reference `tok` (v, v/vt, v//vn or v/vt/vn) names; the
-  /// normal index (or UINT32_MAX) goes to *normal.
-  uint32_t reference(std::string_view tok, uint32_t* normal) {
+  /// texture coordinate and normal indices (or UINT32_MAX) go to *uv and *normal.
+  uint32_t reference(std::string_view tok, uint32_t* uv, uint32_t* normal) {
+    *uv = UINT32_MAX;
     *normal = UINT32_MAX;
     const size_t slash = tok.find('/');
     int64_t v = 0, other = 0;
@@ -229,6 +319,7 @@ class ObjParser {
         const std::string_view num = tail.substr(0, s);
         if ((!num.empty() && !detail::parse_int(num, &other)) || (s != std::string_view::npos && part == 1))
           fail("malformed face vertex '" + std::string(tok) + "'");
+        if (part == 0 && !num.empty()) *uv = resolve(other, uvs_.size(), "texture coordinate", &forward_uv_);
         if (part == 1 && !num.empty()) *normal = resolve(other, normals_.size(), "normal", &forward_normal_);
         tail = s == std::string_view::npos ? std::string_view() : tail.substr(s + 1);
       }
@@ -239,18 +330,26 @@ class ObjParser {
   void face(std::string_view rest) {
     poly_.clear();
     poly_normals_.clear();
+    poly_uvs_.clear();
+    bool all_uv = true;
     for (std::string_view tok = detail::next_token(&rest); !tok.empty(); tok = detail::next_token(&rest)) {
-      uint32_t n;
-      poly_.push_back(reference(tok, &n));
+      uint32_t n, t;
+      poly_.push_back(reference(tok, &t, &n));
       poly_normals_.push_back(n);
+      poly_uvs_.push_back(t);
       any_normal_ |= n != UINT32_MAX;
+      any_uv_ |= t != UINT32_MAX;
+      all_uv &= t != UINT32_MAX;
     }
     if (poly_.size() < 3) fail("face with " + std::to_string(poly_.size()) + " vertices (needs at least 3)");
     if (poly_.size() > 3) ++scene_.stats.polygons_triangulated;
     if (material_ == UINT32_MAX) material_ = scene_.add_material("default", Material{});
+    if (!all_uv && scene_.materials[material_].has_textures())
+      fail("face without texture coordinates (vt) uses the textured material '" + scene_.material_names[material_] + "'");
     for (size_t k = 1; k + 1 < poly_.size(); ++k) {
       scene_.indices.insert(scene_.indices.end(), {poly_[0], poly_[k], poly_[k + 1]});
       corner_normal_.insert(corner_normal_.end(), {poly_normals_[0], poly_normals_[k], poly_normals_[k + 1]});
+      corner_uv_.insert(corner_uv_.end(), {poly_uvs_[0], poly_uvs_[k], poly_uvs_[k + 1]});
       scene_.tri_material.push_back(material_);
     }
   }
@@ -275,7 +374,7 @@ class ObjParser {
       } catch (const Error& e) {
         fail(std::string("mtllib: ") + e.what());
       }
-      MtlParser(mtl, &scene_, &materials_).parse(text);
+      MtlParser(mtl, folder_, &scene_, &materials_).parse(text);
     }
   }
 
@@ -285,7 +384,11 @@ class ObjParser {
   uint32_t material_ = UINT32_MAX;                       // current material; none before first face
   std::vector<uint32_t> poly_;                           // the face being read
   uint64_t line_ = 0;
-  Forward forward_vertex_, forward_normal_;
+  Forward forward_vertex_, forward_normal_, forward_uv_;
+  std::vector<Vec2f> uvs_;                 // vt statements, as written
+  std::vector<uint32_t> poly_uvs_;         // texture coordinate index of each corner of the face being read
+  std::vector<uint32_t> corner_uv_;        // texture coordinate index of each triangle corner (UINT32_MAX: none)
+  bool any_uv_ = false;
   std::vector<Vec3f> normals_;             // vn statements
   std::vector<uint32_t> poly_normals_;     // normal index of each corner of the face being read
   std::vector<uint32_t> corner_normal_;    // normal index of each triangle corner (UINT32_MAX: none)

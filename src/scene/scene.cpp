@@ -48,18 +48,34 @@ std::string camera_problem(const Camera& c) {
   return std::string();
 }
 
+namespace {
+/// Appends another scene's per-corner values, keeping them aligned with the triangle corners: the
+/// scene without any gets zeros ("none") for its `own` (or `added`) corners.
+template <class T>
+void append_corners(std::vector<T>& mine, const std::vector<T>& theirs, size_t own, size_t added) {
+  if (mine.empty() && theirs.empty()) return;
+  mine.resize(own, T{});
+  if (theirs.empty()) mine.resize(own + added, T{});
+  else mine.insert(mine.end(), theirs.begin(), theirs.end());
+}
+}  // namespace
+
 void Scene::append(const Scene& o) {
   check_scene_counts(uint64_t(positions.size()) + o.positions.size(), uint64_t(indices.size() / 3) + o.indices.size() / 3,
                      uint64_t(spheres.size()) + o.spheres.size());
   const uint32_t vbase = static_cast<uint32_t>(positions.size());
+  const uint32_t tbase = textures.append(o.textures);
   std::vector<uint32_t> remap(o.materials.size());
-  for (size_t m = 0; m < o.materials.size(); ++m) remap[m] = add_material(o.material_names[m], o.materials[m]);
-  positions.insert(positions.end(), o.positions.begin(), o.positions.end());
-  if (!normals.empty() || !o.normals.empty()) {  // keep corner normals aligned with triangle corners
-    normals.resize(indices.size(), Vec3f(0.f));   // zero ("none") for this scene's corners without
-    if (o.normals.empty()) normals.resize(normals.size() + o.indices.size(), Vec3f(0.f));
-    else normals.insert(normals.end(), o.normals.begin(), o.normals.end());
+  for (size_t m = 0; m < o.materials.size(); ++m) {
+    Material mat = o.materials[m];
+    for (TextureSlot* slot : {&mat.base_color_map, &mat.metal_rough_map, &mat.normal_map, &mat.emissive_map, &mat.occlusion_map})
+      if (slot->used()) slot->texture += tbase;
+    remap[m] = add_material(o.material_names[m], mat);
   }
+  positions.insert(positions.end(), o.positions.begin(), o.positions.end());
+  append_corners(normals, o.normals, indices.size(), o.indices.size());
+  append_corners(uvs, o.uvs, indices.size(), o.indices.size());
+  append_corners(tangents, o.tangents, indices.size(), o.indices.size());
   for (uint32_t idx : o.indices) indices.push_back(idx + vbase);
   for (uint32_t m : o.tri_material) tri_material.push_back(remap[m]);
   spheres.insert(spheres.end(), o.spheres.begin(), o.spheres.end());
@@ -76,7 +92,8 @@ void Scene::append(const Scene& o) {
 size_t Scene::memory_bytes() const {
   return positions.size() * sizeof(Vec3f) + indices.size() * sizeof(uint32_t) +
          tri_material.size() * sizeof(uint32_t) + normals.size() * sizeof(Vec3f) + spheres.size() * sizeof(Sphere) +
-         sphere_material.size() * sizeof(uint32_t) + materials.size() * sizeof(Material);
+         sphere_material.size() * sizeof(uint32_t) + materials.size() * sizeof(Material) +
+         uvs.size() * sizeof(Vec2f) + tangents.size() * sizeof(Vec4f) + textures.memory_bytes();
 }
 
 std::vector<PackedTriangle> Scene::packed_triangles() const {

@@ -60,4 +60,14 @@ CT_HDI Vec3f lerp(Vec3f a, Vec3f b, float t) { return a * (1.f - t) + b * t; }
 /// Mirror reflection of incident direction `d` about unit normal `n`.
 CT_HDI Vec3f reflect(Vec3f d, Vec3f n) { return d - n * (2.f * dot(d, n)); }
 
+/// A pair of floats: sample points, texture coordinates.
+struct Vec2f {
+  float x = 0.f, y = 0.f;
+};
+
+/// Four floats: a tangent (xyz) with the handedness of its bitangent (w = ±1), or RGBA.
+struct Vec4f {
+  float x = 0.f, y = 0.f, z = 0.f, w = 0.f;
+};
+
 }  // namespace cutrace

@@ -8,6 +8,7 @@
 
 #include <cstdint>
 
+#include "cutrace/core/ray.h"
 #include "cutrace/core/vec.h"
 #include "cutrace/render/bsdf.h"
 #include "cutrace/render/sampler.h"
@@ -68,6 +69,8 @@ struct LightSample {
   Vec3f li;            ///< radiance (area, environment) or intensity / d² (point, spot)
   float pdf = 0.f;     ///< solid angle density including the light choice; delta lights: the choice probability
   bool delta = false;
+  uint32_t prim = kInvalidId;  ///< triangle lights: the triangle sampled, at barycentrics (b1, b2)
+  float b1 = 0.f, b2 = 0.f;
 };
 
 /// Equirectangular mapping: (u, v) ∈ [0,1)² → direction; v = 0 is +y, u = 0 is −z, u = 1/4 is +x.
@@ -164,6 +167,9 @@ CT_HDI bool sample_light(const LightView& L, Vec3f p, float u_sel, Vec2f u, Ligh
     out->li = l.radiance;
     out->pdf = pmf * d2 / (cos_l * l.area);
     out->delta = false;
+    out->prim = l.prim;
+    out->b1 = b1;
+    out->b2 = b2;
     return true;
   }
   if (l.kind == LightKind::Directional) {

@@ -7,8 +7,9 @@
 /// sampling (Veach & Guibas, "Optimally Combining Sampling Techniques for Monte Carlo Rendering",
 /// SIGGRAPH 1995). Paths end at max_depth bounces, or by Russian roulette (Arvo & Kirk 1990) from
 /// the third bounce on, with survival probability min(1, max component of the throughput).
-/// Emitters: triangles with emission (one-sided, the winding's side; sampled by NEE), spheres with
-/// emission (two-sided; reached by BSDF sampling only), and the environment.
+/// Emitters: triangles with emission (one-sided, the winding's side; sampled by NEE; an emissive
+/// map scales the radiance at the sampled point), spheres with emission (two-sided; reached by
+/// BSDF sampling only), and the environment. Hits go through AlphaTestedTrace (alpha MASK/BLEND).
 
 #include <cstdint>
 
@@ -22,6 +23,17 @@ namespace cutrace {
 
 /// Deepest path the path tracer follows (bounces).
 constexpr int kMaxPathDepth = 1024;
+
+/// A light sample on an emissive triangle whose material has an emissive map: its radiance at the
+/// sampled point (the light's radiance is the material's emission factor). False when it is black.
+CT_HDI bool textured_emission(const ShadingView& s, LightSample* ls) {
+  if (ls->prim == kInvalidId) return true;
+  const Material& m = s.materials[s.tri_material[ls->prim]];
+  if (!m.emissive_map.used()) return true;
+  const Hit h{0.f, ls->prim, ls->b1, ls->b2};
+  ls->li = ls->li * rgb(sample_slot(s.textures, m.emissive_map, hit_uv(s, h), true));
+  return max_component(ls->li) > 0.f;
+}
 
 /// Power heuristic weight of the technique with density pa against one with density pb.
 CT_HDI float power_heuristic(float pa, float pb) {
@@ -39,12 +51,13 @@ struct PathAov {
 /// Radiance arriving along `ray`. `rays_cast` (may be null) counts every ray traced (extension
 /// and shadow rays); `aov` (may be null) receives the first hit's albedo, normal and depth.
 template <class Trace>
-CT_HD Vec3f path_radiance(const ShadingView& s, const LightView& L, const Trace& tr, Ray ray, PixelSampler& smp,
+CT_HD Vec3f path_radiance(const ShadingView& s, const LightView& L, const Trace& trace, Ray ray, PixelSampler& smp,
                           int max_depth, uint32_t* rays_cast, PathAov* aov) {
   Vec3f radiance, beta(1.f);
   float prev_pdf = 0.f;  // density of the BSDF sample that produced `ray`
   bool prev_delta = true;  // the camera ray counts as a delta "sample": emitters seen get weight 1
   uint32_t count = 0;
+  const AlphaTestedTrace<Trace> tr{s, trace, &count};
   for (int depth = 0;; ++depth) {
     const Hit hit = tr.closest(ray);
     ++count;
@@ -55,8 +68,9 @@ CT_HD Vec3f path_radiance(const ShadingView& s, const LightView& L, const Trace&
       radiance += beta * le * w;
       break;
     }
-    const SurfacePoint sp = surface_point(s, ray, hit);
-    const Material& m = s.materials[sp.material];
+    const ShadedHit sh = shade_hit(s, ray, hit);
+    const SurfacePoint& sp = sh.sp;
+    const Material& m = sh.m;
     const bool front = dot(sp.n, d) < 0.f;
 
     // emission reached by this path
@@ -94,7 +108,7 @@ CT_HD Vec3f path_radiance(const ShadingView& s, const LightView& L, const Trace&
     const Vec2f u_light2 = smp.next_2d();
     if (!bsdf.is_delta()) {
       LightSample ls;
-      if (sample_light(L, sp.p, u_light, u_light2, &ls)) {
+      if (sample_light(L, sp.p, u_light, u_light2, &ls) && textured_emission(s, &ls)) {
         const Vec3f wi = frame.to_local(ls.wi);
         float bsdf_pdf;
         const Vec3f f = bsdf.eval(wo, wi, &bsdf_pdf);

@@ -64,10 +64,6 @@ CT_HDI uint32_t sobol_dim1(uint32_t i) {
 /// 0.32 fixed point → float in [0, 1) (24 bits, never rounds up to 1).
 CT_HDI float fixed_to_unit(uint32_t x) { return float(x >> 8) * (1.f / 16777216.f); }
 
-struct Vec2f {
-  float x = 0.f, y = 0.f;
-};
-
 /// The samples of one pixel sample: dimension pairs are drawn in order (next_1d / next_2d), each
 /// from its own shuffled, scrambled (0,2)-sequence.
 struct PixelSampler {

@@ -2,7 +2,8 @@
 /// \file whitted.h
 /// Backward (Whitted 1980) ray tracing, host and device: primary rays, shadow rays to point
 /// lights, mirror reflection and Fresnel-weighted refraction up to a maximum depth; Lambert +
-/// Blinn–Phong for direct light. The integrator is templated on the tracer, so the CPU loop and
+/// Blinn–Phong for direct light; textures as render/texture.h reads them, the occlusion map
+/// darkening the ambient term. The integrator is templated on the tracer, so the CPU loop and
 /// the CUDA kernel run this very function with their own traversal:
 ///   struct Trace { Hit closest(const Ray&) const; bool occluded(const Ray&) const; };
 /// Recursion is replaced by an explicit depth-first stack: each popped ray pushes at most two
@@ -14,6 +15,8 @@
 #include "cutrace/core/ray.h"
 #include "cutrace/geometry/sphere.h"
 #include "cutrace/geometry/triangle.h"
+#include "cutrace/render/sampler.h"
+#include "cutrace/render/texture.h"
 #include "cutrace/scene/material.h"
 
 namespace cutrace {
@@ -32,6 +35,12 @@ struct ShadingView {
   const Sphere* spheres = nullptr;
   const uint32_t* tri_material = nullptr;
   const Vec3f* normals = nullptr;  ///< 3 shading normals per triangle (zero: none), or null
+  const Vec2f* uvs = nullptr;      ///< 3 texture coordinates per triangle, or null (all (0, 0))
+  const Vec4f* tangents = nullptr; ///< 3 tangents per triangle (zero: derive from the UVs), or null
+  TextureView textures;
+  /// 1 when some material is not opaque (alpha MASK or BLEND): hits are then alpha-tested
+  /// (AlphaTestedTrace); 0 lets every query go straight to the tracer.
+  uint32_t alpha_tested = 0;
   const uint32_t* sphere_material = nullptr;
   const Material* materials = nullptr;
   const PointLight* lights = nullptr;
@@ -76,6 +85,126 @@ CT_HDI SurfacePoint surface_point(const ShadingView& s, const Ray& r, const Hit&
   return sp;
 }
 
+/// Texture coordinates of a hit: the corners' interpolated with the barycentrics (triangles), the
+/// sphere's surface parameters (azimuth / 2π, polar angle / π) for spheres.
+CT_HDI Vec2f hit_uv(const ShadingView& s, const Hit& h) {
+  if (h.prim >= s.num_tris) return Vec2f{h.u, h.v};
+  if (!s.uvs) return Vec2f{0.f, 0.f};
+  const Vec2f* c = s.uvs + 3 * size_t(h.prim);
+  const float w0 = 1.f - h.u - h.v;
+  return Vec2f{c[0].x * w0 + c[1].x * h.u + c[2].x * h.v, c[0].y * w0 + c[1].y * h.u + c[2].y * h.v};
+}
+
+/// The shading normal `ns` (unit, on the wound side) turned by a tangent-space normal `nt` (z
+/// along ns): tangent from the corners' tangents when the mesh has them (glTF TANGENT; bitangent
+/// = cross(normal, tangent) × w), else from the triangle's texture-coordinate derivatives, with the
+/// bitangent pointing up the image (decreasing v) as glTF normal maps expect. A triangle whose
+/// texture coordinates are degenerate keeps ns.
+CT_HDI Vec3f apply_normal_map(const ShadingView& s, const Hit& h, Vec3f ns, Vec3f nt) {
+  if (h.prim >= s.num_tris) return ns;
+  Vec3f t;
+  float w = 1.f;
+  const Vec4f* tc = s.tangents ? s.tangents + 3 * size_t(h.prim) : nullptr;
+  if (tc && (tc[0].x != 0.f || tc[0].y != 0.f || tc[0].z != 0.f)) {
+    const float w0 = 1.f - h.u - h.v;
+    t = Vec3f(tc[0].x, tc[0].y, tc[0].z) * w0 + Vec3f(tc[1].x, tc[1].y, tc[1].z) * h.u + Vec3f(tc[2].x, tc[2].y, tc[2].z) * h.v;
+    w = tc[0].w < 0.f ? -1.f : 1.f;
+  } else {
+    if (!s.uvs) return ns;
+    const PackedTriangle& tri = s.tris[h.prim];
+    const Vec2f* c = s.uvs + 3 * size_t(h.prim);
+    const Vec3f e1 = tri.v1 - tri.v0, e2 = tri.v2 - tri.v0;
+    const float du1 = c[1].x - c[0].x, dv1 = c[1].y - c[0].y, du2 = c[2].x - c[0].x, dv2 = c[2].y - c[0].y;
+    const float det = du1 * dv2 - du2 * dv1;
+    if (!(det != 0.f) || !isfinite(det)) return ns;
+    t = (e1 * dv2 - e2 * dv1) / det;              // ∂p/∂u
+    const Vec3f dpdv = (e2 * du1 - e1 * du2) / det;  // ∂p/∂v
+    w = dot(cross(ns, t), dpdv) > 0.f ? -1.f : 1.f;  // the bitangent points along −∂p/∂v
+  }
+  t = t - ns * dot(ns, t);
+  const float lt = length(t);
+  if (!(lt > 0.f) || !isfinite(lt)) return ns;
+  t = t / lt;
+  const Vec3f b = cross(ns, t) * w;
+  const Vec3f n = t * nt.x + b * nt.y + ns * nt.z;
+  const float ln = length(n);
+  return ln > 0.f && isfinite(ln) ? n / ln : ns;
+}
+
+/// A hit with its material as the textures make it there.
+struct ShadedHit {
+  SurfacePoint sp;       ///< ns normal-mapped when the material has a normal map
+  Material m;
+  float occlusion = 1.f; ///< the occlusion map's value (Whitted's ambient term)
+};
+
+CT_HDI ShadedHit shade_hit(const ShadingView& s, const Ray& r, const Hit& h) {
+  ShadedHit out;
+  out.sp = surface_point(s, r, h);
+  const Material& base = s.materials[out.sp.material];
+  if (!base.has_textures()) {
+    out.m = base;
+    return out;
+  }
+  const TexturedMaterial tm = textured_material(s.textures, base, hit_uv(s, h));
+  out.m = tm.m;
+  out.occlusion = tm.occlusion;
+  if (base.normal_map.used()) out.sp.ns = apply_normal_map(s, h, out.sp.ns, tm.normal_ts);
+  return out;
+}
+
+/// Whether a hit counts under its material's alpha mode: always for OPAQUE; MASK: alpha ≥ cutoff;
+/// BLEND: stochastic coverage (Enderton et al., "Stochastic Transparency", I3D 2010) — the hit
+/// counts when a hash of the ray and the primitive, uniform in [0, 1), is below alpha, so every
+/// query of the same ray decides alike and a pixel's samples average to alpha-blending.
+CT_HDI bool hit_is_opaque(const ShadingView& s, const Ray& r, const Hit& h) {
+  const Material& m = s.materials[h.prim < s.num_tris ? s.tri_material[h.prim] : s.sphere_material[h.prim - s.num_tris]];
+  if (m.alpha_mode == AlphaMode::Opaque) return true;
+  const float a = material_alpha_at(s.textures, m, hit_uv(s, h));
+  if (m.alpha_mode == AlphaMode::Mask) return a >= m.alpha_cutoff;
+  uint32_t k = hash_combine(uint32_t(float_as_int(r.org.x)), uint32_t(float_as_int(r.org.y)));
+  k = hash_combine(k, uint32_t(float_as_int(r.org.z)));
+  k = hash_combine(k, uint32_t(float_as_int(r.dir.x)));
+  k = hash_combine(k, uint32_t(float_as_int(r.dir.y)));
+  k = hash_combine(k, uint32_t(float_as_int(r.dir.z)));
+  k = hash_combine(k, h.prim);
+  return fixed_to_unit(k) < a;
+}
+
+/// Alpha-tested hits skipped layer after layer this many times at most; the next hit then counts.
+constexpr int kMaxAlphaLayers = 64;
+
+/// The renderer's tracer with alpha testing as a hit continuation: a closest hit that its
+/// material's alpha rejects (hit_is_opaque) is skipped by tracing the same ray again from the next
+/// float after its distance (the re-based traversal never finds a hit at t again from there, and
+/// loses none beyond it: accel/rebase.h), for every query — camera, bounce and shadow rays. An
+/// occlusion query first asks the tracer for any hit; only when there is one does it walk the
+/// closest hits from the start. Re-traced rays are added to *rays. Scenes without such materials go straight
+/// to the tracer.
+template <class Trace>
+struct AlphaTestedTrace {
+  const ShadingView& s;
+  const Trace& tr;
+  uint32_t* rays;
+
+  CT_HD Hit closest(Ray r) const {
+    Hit h = tr.closest(r);
+    if (!s.alpha_tested) return h;
+    for (int layer = 0; layer < kMaxAlphaLayers && h.valid() && !hit_is_opaque(s, r, h); ++layer) {
+      r.tmin = nextafterf(fmaxf(h.t, r.tmin), INFINITY);
+      h = tr.closest(r);
+      ++*rays;
+    }
+    return h;
+  }
+  CT_HD bool occluded(const Ray& r) const {
+    if (!tr.occluded(r)) return false;
+    if (!s.alpha_tested) return true;
+    ++*rays;
+    return closest(r).valid();
+  }
+};
+
 /// Origin for a ray leaving surface point p to the side of normal n, offset just far enough to
 /// escape the surface's rounding error: Wächter & Binder, "A Fast and Robust Method for Avoiding
 /// Self-Intersection" (Ray Tracing Gems, 2019, ch. 6) — an integer step in the float's bits,
@@ -118,7 +247,7 @@ CT_HDI Vec3f fresnel_schlick(Vec3f f0, float cos_i) {
 
 /// Radiance along `primary`. `rays_cast` (may be null) is incremented by every ray traced.
 template <class Trace>
-CT_HD Vec3f whitted_radiance(const ShadingView& s, const Trace& tr, const Ray& primary, int max_depth,
+CT_HD Vec3f whitted_radiance(const ShadingView& s, const Trace& trace, const Ray& primary, int max_depth,
                              uint32_t* rays_cast) {
   struct Task {
     Ray ray;
@@ -131,6 +260,7 @@ CT_HD Vec3f whitted_radiance(const ShadingView& s, const Trace& tr, const Ray& p
   stack[sp++] = Task{primary, Vec3f(1.f), 0};
   Vec3f radiance;
   uint32_t count = 0;
+  const AlphaTestedTrace<Trace> tr{s, trace, &count};
   if (max_depth > kMaxRenderDepth) max_depth = kMaxRenderDepth;
 
   while (sp > 0) {
@@ -141,8 +271,9 @@ CT_HD Vec3f whitted_radiance(const ShadingView& s, const Trace& tr, const Ray& p
       radiance += task.weight * s.background;
       continue;
     }
-    const SurfacePoint sp_ = surface_point(s, task.ray, hit);
-    const Material& m = s.materials[sp_.material];
+    const ShadedHit sh = shade_hit(s, task.ray, hit);
+    const SurfacePoint& sp_ = sh.sp;
+    const Material& m = sh.m;
     const Vec3f d = normalize(task.ray.dir);
     const bool entering = dot(sp_.n, d) < 0.f;
     const Vec3f n = entering ? sp_.n : -sp_.n;      // geometric, facing the incoming ray: offsets, sides
@@ -170,7 +301,7 @@ CT_HD Vec3f whitted_radiance(const ShadingView& s, const Trace& tr, const Ray& p
         const float spec = m.shininess > 0.f ? powf(fmaxf(0.f, dot(ns, h)), m.shininess) : 0.f;
         radiance += task.weight * e * (m.diffuse * ndl + m.specular * spec);
       }
-      radiance += task.weight * m.diffuse * s.ambient;
+      radiance += task.weight * m.diffuse * s.ambient * sh.occlusion;
     }
     if (task.depth >= max_depth) continue;
 

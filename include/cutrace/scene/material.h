@@ -10,8 +10,14 @@
 #include <cstdint>
 
 #include "cutrace/core/vec.h"
+#include "cutrace/scene/texture.h"
 
 namespace cutrace {
+
+/// glTF alphaMode: OPAQUE ignores alpha; MASK makes a hit whose alpha is below the cutoff
+/// transparent (the ray goes on); BLEND is read as stochastic coverage: a hit counts with
+/// probability alpha (render/texture.h, alpha_passes).
+enum class AlphaMode : uint32_t { Opaque = 0, Mask = 1, Blend = 2 };
 
 struct Material {
   Vec3f diffuse{0.8f, 0.8f, 0.8f};  ///< Kd: Lambert albedo
@@ -27,9 +33,66 @@ struct Material {
   /// mirror and glass are smooth. Whitted ignores it.
   float roughness = -1.f;
 
+  /// \name glTF metallic-roughness parameters
+  /// When `metal_rough` is 1, the fields above were derived from these by apply_metal_rough(), and
+  /// textures re-derive them per hit from the textured base colour, metallic and roughness.
+  /// @{
+  uint32_t metal_rough = 0;
+  Vec3f base_color{1.f, 1.f, 1.f};
+  float metallic = 0.f;
+  float transmission_factor = 0.f;  ///< KHR_materials_transmission
+  /// @}
+  float alpha = 1.f;                ///< coverage factor (glTF baseColorFactor's alpha)
+  AlphaMode alpha_mode = AlphaMode::Opaque;
+  float alpha_cutoff = 0.5f;        ///< MASK: alpha below this is transparent
+  float normal_scale = 1.f;         ///< scales the normal map's x and y (glTF normalTexture.scale)
+  float occlusion_strength = 1.f;   ///< glTF occlusionTexture.strength
+
+  /// \name Texture maps (TextureStore indices; kNoTexture: none)
+  /// @{
+  TextureSlot base_color_map;  ///< glTF baseColorTexture (sRGB, × base_color and alpha), MTL map_Kd (× Kd)
+  TextureSlot metal_rough_map; ///< glTF metallicRoughnessTexture (linear; G × roughness, B × metallic)
+  TextureSlot normal_map;      ///< tangent-space normals (linear; glTF normalTexture, MTL norm / bump via a derived map)
+  TextureSlot emissive_map;    ///< sRGB, × emission
+  TextureSlot occlusion_map;   ///< linear, R: ambient occlusion (Whitted's ambient term only)
+  /// @}
+
   CT_HDI bool is_glass() const { return max_component(transmission) > 0.f; }
   CT_HDI bool is_mirror() const { return max_component(mirror) > 0.f; }
+  CT_HDI bool has_textures() const {
+    return base_color_map.used() || metal_rough_map.used() || normal_map.used() || emissive_map.used() ||
+           occlusion_map.used();
+  }
 };
+
+/// glTF metallic-roughness onto the fields both integrators read: diffuse = base colour ×
+/// (1 − metallic); a metal (metallic > 0.5) reflects its base colour with Schlick's Fresnel — a
+/// mirror when smooth (roughness < 0.5, as Whitted can show it), else the specular lobe —, a
+/// dielectric reflects F0 = 0.04; roughness = the perceptual roughness (the path tracer's GGX
+/// α = r²; the Phong exponent follows for Whitted); transmission > 0 makes it glass tinted by the
+/// base colour (ior kept). Used by the glTF loader and, per hit, by textured materials.
+CT_HDI void apply_metal_rough(Material& m, Vec3f base, float metallic, float rough) {
+  metallic = fminf(1.f, fmaxf(0.f, metallic));
+  rough = fminf(1.f, fmaxf(0.f, rough));
+  m.diffuse = base * (1.f - metallic);
+  m.roughness = rough;
+  const float alpha = fmaxf(rough * rough, 1e-3f);
+  m.shininess = fminf(1e4f, 2.f / (alpha * alpha) - 2.f);
+  m.mirror = Vec3f(0.f);
+  m.specular = Vec3f(0.f);
+  m.fresnel_mirror = 0;
+  if (metallic > 0.5f && rough < 0.5f) {
+    m.mirror = base;
+    m.fresnel_mirror = 1;
+  } else {
+    m.specular = metallic > 0.5f ? base : Vec3f(0.04f);
+  }
+  if (m.transmission_factor > 0.f) {
+    m.transmission = base * fminf(1.f, m.transmission_factor);
+    m.mirror = Vec3f(0.f);
+    m.diffuse = Vec3f(0.f);
+  }
+}
 
 /// A point light: radiant intensity `intensity` at `position`, falling off with 1/d².
 struct PointLight {

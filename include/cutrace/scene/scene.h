@@ -13,6 +13,7 @@
 #include "cutrace/geometry/sphere.h"
 #include "cutrace/scene/camera.h"
 #include "cutrace/scene/material.h"
+#include "cutrace/scene/texture.h"
 
 namespace cutrace {
 
@@ -36,6 +37,14 @@ struct Scene {
   /// Shading normals per triangle corner (3 per triangle, as the file gave them: OBJ `vn`), or
   /// empty. A zero vector means "none for this corner": shading then uses the geometric normal.
   std::vector<Vec3f> normals;
+  /// Texture coordinates per triangle corner (3 per triangle: glTF TEXCOORD_0, OBJ `vt`), or empty.
+  /// Convention of glTF: (0, 0) is the top-left corner of the image (OBJ's v is flipped on load).
+  std::vector<Vec2f> uvs;
+  /// Tangents per triangle corner (3 per triangle: glTF TANGENT, xyz and the bitangent's sign w),
+  /// or empty. A zero vector means "none": normal mapping then derives the tangent of the
+  /// triangle from its texture coordinates.
+  std::vector<Vec4f> tangents;
+  TextureStore textures;  ///< the images the materials' texture slots index
   std::vector<Sphere> spheres;
   std::vector<uint32_t> sphere_material;  ///< one per sphere, into materials
   std::vector<Material> materials;

@@ -1,0 +1,71 @@
+#pragma once
+/// \file texture.h
+/// Texture images of a scene, decoded once when the scene is loaded: every image's texels in one
+/// flat RGBA8 array, and per texture a POD descriptor (where its texels start, size, wrap modes,
+/// filter) that the header-only sampler (render/texture.h) reads on the CPU and on the GPU.
+/// Colour space is a property of the use, not of the image: base colour and emission are decoded
+/// from sRGB, data maps (metallic-roughness, normal, occlusion, alpha) are read as linear.
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "cutrace/core/vec.h"
+
+namespace cutrace {
+
+/// Texture index of an unused material slot.
+constexpr uint32_t kNoTexture = 0xFFFFFFFFu;
+
+/// How texture coordinates outside [0, 1] map into the image (glTF sampler wrapS / wrapT).
+enum class TextureWrap : uint32_t { Repeat = 0, ClampToEdge = 1, MirroredRepeat = 2 };
+
+/// One texture: an image of the store and how it is sampled.
+struct TextureDesc {
+  uint64_t offset = 0;            ///< first texel in TextureStore::texels (texels of 4 bytes, row-major, row 0 = top)
+  uint32_t width = 0, height = 0;
+  TextureWrap wrap_s = TextureWrap::Repeat, wrap_t = TextureWrap::Repeat;
+  uint32_t nearest = 0;           ///< 1: nearest texel (glTF magFilter NEAREST), 0: bilinear
+  uint32_t pad = 0;
+};
+
+/// A material's reference to a texture, with the affine map of its coordinates
+/// (KHR_texture_transform; MTL -o / -s): uv' = (xf[0] u + xf[1] v + xf[2], xf[3] u + xf[4] v + xf[5]).
+struct TextureSlot {
+  uint32_t texture = kNoTexture;
+  float xf[6] = {1.f, 0.f, 0.f, 0.f, 1.f, 0.f};
+
+  CT_HDI bool used() const { return texture != kNoTexture; }
+};
+
+/// Limit on the texels of one image (2^27: 512 MiB as RGBA8); larger images are refused.
+constexpr uint64_t kMaxTextureTexels = uint64_t(1) << 27;
+
+/// The decoded images and textures of a scene (host side).
+struct TextureStore {
+  std::vector<uint8_t> texels;        ///< RGBA8 texels of every image, one after the other
+  std::vector<TextureDesc> textures;  ///< indexed by TextureSlot::texture
+  std::vector<std::string> names;     ///< per texture: the image it came from (for messages and `info`)
+
+  size_t size() const { return textures.size(); }
+  /// Decodes a PNG or JPEG image (`bytes`, named `name` in errors) and appends its texels; returns the
+  /// offset (in texels) of its first texel. Throws Error("<name>: texture: <what was wrong>") for
+  /// data that is not a decodable PNG/JPEG, an empty image, or one over kMaxTextureTexels texels.
+  /// The image is read as RGBA (grey → r = g = b, missing alpha → 1).
+  uint64_t add_image(std::string_view bytes, const std::string& name, uint32_t* width, uint32_t* height);
+  /// As add_image, for a height (bump) map: the image's first channel is read as height h in
+  /// [0, 1], and the stored texels are the tangent-space normal map of the surface h · scale (in
+  /// units of the texture's width; central differences, wrapping), so bump maps shade through the
+  /// same normal-map path as normal maps.
+  uint64_t add_bump_image(std::string_view bytes, const std::string& name, float scale, uint32_t* width,
+                          uint32_t* height);
+  /// Appends a texture over texels at `offset` (an image added before); returns its index.
+  uint32_t add_texture(uint64_t offset, uint32_t width, uint32_t height, TextureWrap wrap_s, TextureWrap wrap_t,
+                       bool nearest, const std::string& name);
+  /// Appends another store's images and textures; returns the index its first texture gets.
+  uint32_t append(const TextureStore& other);
+  size_t memory_bytes() const { return texels.size() + textures.size() * sizeof(TextureDesc); }
+};
+
+}  // namespace cutrace
