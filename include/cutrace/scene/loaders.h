@@ -11,16 +11,17 @@
 
 namespace cutrace {
 
-/// Wavefront OBJ (+ MTL): v, f (polygons fan-triangulated; v, v/vt, v//vn, v/vt/vn; negative
-/// indices relative), usemtl, mtllib. MTL: Kd, Ks, Ns, Ke, Ni, Tf, d, illum (3, 5: mirror; 4, 6, 7:
-/// glass).
+/// Wavefront OBJ (+ MTL): v, vt, vn, f (polygons fan-triangulated; v, v/vt, v//vn, v/vt/vn;
+/// negative indices relative), usemtl, mtllib. MTL: Kd, Ks, Ns, Ke, Ni, Tf, d, illum (3, 5: mirror;
+/// 4, 6, 7: glass), map_Kd, map_Ke, norm, bump / map_bump (decoded into Scene::textures).
 Scene load_obj(const std::string& path);
 /// PLY, ASCII or binary (little/big endian): element vertex (x, y, z), element face
 /// (vertex_indices / vertex_index list). Every declared count is checked against the file size
 /// before anything is allocated.
 Scene load_ply(const std::string& path);
 /// glTF 2.0 (.gltf with external or data-URI buffers, .glb): triangle primitives of the default
-/// scene's node tree with node transforms applied; baseColorFactor as diffuse.
+/// scene's node tree with node transforms applied; metallic-roughness materials with their texture
+/// maps, alpha modes, TEXCOORD_0, NORMAL and TANGENT (docs/scene_format.md).
 Scene load_gltf(const std::string& path);
 /// cutrace's JSON scene description (docs/scene_format.md): camera, lights, materials, meshes by
 /// path (relative to the JSON file) with transforms, spheres.
