@@ -69,6 +69,10 @@ int run_info(const InfoCommand& c) {
   for (uint32_t m : s.sphere_material) ++use[m];
   for (size_t m = 0; m < s.materials.size(); ++m)
     j["materials"].push_back({{"name", s.material_names[m]}, {"kind", material_kind(s.materials[m])}, {"primitives", use[m]}});
+  j["textures"] = nlohmann::json::array();
+  for (size_t t = 0; t < s.textures.size(); ++t)
+    j["textures"].push_back({{"image", s.textures.names[t]}, {"width", s.textures.textures[t].width},
+                             {"height", s.textures.textures[t].height}});
   TraceOptions topt;
   topt.device = resolve_device(c.device);
   topt.threads = c.threads;
@@ -111,6 +115,7 @@ int run_info(const InfoCommand& c) {
   std::printf("materials    %zu\n", s.materials.size());
   for (size_t m = 0; m < s.materials.size(); ++m)
     std::printf("  %-24s %-9s %zu primitives\n", s.material_names[m].c_str(), material_kind(s.materials[m]), use[m]);
+  std::printf("textures     %zu (%.2f MiB of texels)\n", s.textures.size(), s.textures.texels.size() / 1048576.0);
   if (j.contains("accels")) {
     std::printf("%-19s %10s %10s %10s %6s %12s %8s %10s %9s  %s\n", "accel", "build ms", "nodes", "leaves", "depth",
                 "bytes", "B/tri", "refs", "SAH", "details");

@@ -8,6 +8,7 @@
 #include "cutrace/render/renderer.h"
 #include "cutrace/scene/loaders.h"
 #include "cutrace/trace/tracer.h"
+#include "test_util.h"
 
 using namespace cutrace;
 
@@ -83,4 +84,21 @@ TEST(GpuPath, EnvironmentMapMatchesCpu) {
   compare(cpu, gpu, &mean_abs, &bad);
   EXPECT_LT(mean_abs, 0.02);
   EXPECT_LT(bad, 0.08);
+}
+
+// Textures on the device: the texel array and descriptors copied like the other buffers and read by
+// the same sampler; alpha-masked leaves (MASK), a BLEND vase and normal maps (Glass Vase), base colour,
+// metallic-roughness, normal and emissive maps with KHR_texture_transform (Toy Car).
+TEST(GpuPath, TexturedGltfMatchesCpu) {
+  REQUIRE_GPU_FOR_PATHS();
+  for (const char* rel : {"glass_vase_flowers/GlassVaseFlowers.gltf", "toy_car/ToyCar.gltf"}) {
+    CUTRACE_REQUIRE_SCENE(rel);
+    const Scene s = load_scene(test::scene_path(rel));
+    const Image cpu = render(s, path_opts(DeviceKind::Cpu));
+    const Image gpu = render(s, path_opts(DeviceKind::Cuda));
+    double mean_abs, bad;
+    compare(cpu, gpu, &mean_abs, &bad);
+    EXPECT_LT(mean_abs, 0.02) << rel;
+    EXPECT_LT(bad, 0.08) << rel;
+  }
 }
