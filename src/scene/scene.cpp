@@ -153,7 +153,8 @@ std::vector<PointLight> default_lights(const Scene& scene, const Camera& cam) {
   // one light per emissive material, at the centroid of its triangles, nudged along their normal
   for (uint32_t m = 0; m < scene.materials.size(); ++m) {
     const Vec3f ke = scene.materials[m].emission;
-    if (max_component(ke) <= 0.f) continue;
+    // an emissive map makes the emission vary over the surface: no point light stands for it
+    if (max_component(ke) <= 0.f || scene.materials[m].emissive_map.used()) continue;
     Vec3f sum, nsum;
     float area = 0.f;
     for (uint32_t t = 0; t < scene.num_triangles(); ++t) {

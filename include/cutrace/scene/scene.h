@@ -80,7 +80,8 @@ Camera default_camera(const Scene& scene);
 /// surface about a fifth of the scene away from the light receives irradiance ≈ 1.
 float default_light_intensity(const Scene& scene);
 /// Point lights for scenes that define none: one at the centroid of each emissive material's
-/// triangles (nudged inwards), else one above the scene's centre and one at the camera.
+/// triangles (nudged inwards; not for materials with an emissive map), else one above the scene's
+/// centre and one at the camera.
 std::vector<PointLight> default_lights(const Scene& scene, const Camera& cam);
 
 }  // namespace cutrace
