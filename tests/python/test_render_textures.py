@@ -139,20 +139,19 @@ UV_BOUND = 0.01
 UV_TILE = 4
 
 
-def test_uv_test_scene_matches_mitsuba(tmp_path):
+def render_uv_pair(tmp: Path, n: int, spp: int, spp_mitsuba: int, seed: int = 1):
     """TextureCoordinateTest's squares as Lambert surfaces of albedo baseColorFactor × the template (sRGB,
     bilinear, repeat), under a uniform environment of radiance 1, direct light only (max depth 1: the sky
-    seen through the BSDF sample, occluded where the planes shadow each other). cutrace reads the
-    shared glTF's geometry and texture through an OBJ/MTL the test writes (the same positions, UVs with v
-    flipped back to OBJ's convention, map_Kd = the shared PNG), Mitsuba 3 the same data as PLYs with
-    (u, v) and a `bitmap` texture; both start from the same file bytes."""
-    mi = pytest.importorskip("mitsuba", reason="Mitsuba 3 (PyPI mitsuba) is not installed")
-    from test_render_mitsuba import block_mean, relative_rmse
+    seen through the BSDF sample, occluded where the planes shadow each other), n × n pixels. cutrace reads
+    the shared glTF's geometry and texture through an OBJ/MTL written here (the same positions, UVs with v
+    flipped back to OBJ's convention, map_Kd = the shared PNG), Mitsuba 3 (scalar_rgb) the same data as
+    PLYs with (u, v) and a `bitmap` texture; both start from the same file bytes. Returns (cutrace, Mitsuba)
+    linear images, float64 (n, n, 3)."""
+    import mitsuba as mi
 
     gltf = scene_file("texture_coordinate_test/TextureCoordinateTest.gltf")
     texture = gltf.parent / "TextureCoordinateTemplate.png"
     prims = gltf_squares(gltf)
-    n, spp = 64, 256
 
     # cutrace: OBJ + MTL (Lambert: Ks 0; Kd = baseColorFactor; map_Kd the template)
     obj, mtl = ["mtllib scene.mtl"], []
@@ -160,7 +159,7 @@ def test_uv_test_scene_matches_mitsuba(tmp_path):
     for i, p in enumerate(prims):
         mtl += [f"newmtl m{i}", "Ks 0 0 0", "Kd {} {} {}".format(*p["base"])]
         if p["textured"]:
-            (tmp_path / "template.png").write_bytes(texture.read_bytes())
+            (tmp / "template.png").write_bytes(texture.read_bytes())
             mtl.append("map_Kd template.png")
         obj += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in p["positions"]]
         if p["uv"] is not None:
@@ -170,13 +169,13 @@ def test_uv_test_scene_matches_mitsuba(tmp_path):
             obj.append("f " + " ".join(f"{vbase + k}/{tbase + k}" if p["uv"] is not None else f"{vbase + k}" for k in f))
         vbase += len(p["positions"])
         tbase += 0 if p["uv"] is None else len(p["uv"])
-    (tmp_path / "scene.obj").write_text("\n".join(obj) + "\n")
-    (tmp_path / "scene.mtl").write_text("\n".join(mtl) + "\n")
-    write_constant_hdr(tmp_path / "sky.hdr")
+    (tmp / "scene.obj").write_text("\n".join(obj) + "\n")
+    (tmp / "scene.mtl").write_text("\n".join(mtl) + "\n")
+    write_constant_hdr(tmp / "sky.hdr")
     v = UV_VIEW
-    ours = np.asarray(cutrace.render(str(tmp_path / "scene.obj"), n, n, device="cpu", integrator="path", spp=spp,
-                                     max_depth=1, eye=v["eye"], target=v["target"], up=v["up"], fov=v["fov"], seed=1,
-                                     env=str(tmp_path / "sky.hdr")), dtype=np.float64)
+    ours = np.asarray(cutrace.render(str(tmp / "scene.obj"), n, n, device="cpu", integrator="path", spp=spp,
+                                     max_depth=1, eye=v["eye"], target=v["target"], up=v["up"], fov=v["fov"], seed=seed,
+                                     env=str(tmp / "sky.hdr")), dtype=np.float64)
 
     mi.set_variant("scalar_rgb")
     scene = {
@@ -185,11 +184,11 @@ def test_uv_test_scene_matches_mitsuba(tmp_path):
         "sensor": {"type": "perspective", "fov": v["fov"], "fov_axis": "y",
                    "to_world": mi.ScalarTransform4f().look_at(origin=v["eye"], target=v["target"], up=v["up"]),
                    "film": {"type": "hdrfilm", "width": n, "height": n, "rfilter": {"type": "tent"}, "pixel_format": "rgb"},
-                   "sampler": {"type": "independent", "sample_count": spp}},
+                   "sampler": {"type": "independent", "sample_count": spp_mitsuba}},
         "sky": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}},
     }
     for i, p in enumerate(prims):
-        ply = tmp_path / f"part{i}.ply"
+        ply = tmp / f"part{i}.ply"
         write_textured_ply(ply, p["positions"], p["uv"], p["faces"])
         albedo = {"type": "rgb", "value": p["base"]}
         if p["textured"]:
@@ -201,8 +200,16 @@ def test_uv_test_scene_matches_mitsuba(tmp_path):
                       "raw": True, "filter_type": "bilinear", "wrap_mode": "repeat"}
         scene[f"shape{i}"] = {"type": "ply", "filename": str(ply), "face_normals": True,
                               "bsdf": {"type": "twosided", "material": {"type": "diffuse", "reflectance": albedo}}}
-    ref = np.asarray(mi.render(mi.load_dict(scene), seed=1), dtype=np.float64)[..., :3]
+    ref = np.asarray(mi.render(mi.load_dict(scene), seed=seed), dtype=np.float64)[..., :3]
+    return ours, ref
 
+
+def test_uv_test_scene_matches_mitsuba(tmp_path):
+    """render_uv_pair at 64 × 64, 256 spp each: tile means within UV_BOUND."""
+    pytest.importorskip("mitsuba", reason="Mitsuba 3 (PyPI mitsuba) is not installed")
+    from test_render_mitsuba import block_mean, relative_rmse
+
+    ours, ref = render_uv_pair(tmp_path, 64, 256, 256)
     per, mean = relative_rmse(block_mean(ours, UV_TILE), block_mean(ref, UV_TILE))
     print(f"UV test scene vs Mitsuba: relative RMSE per channel {per}, of the mean {mean:.4f}")
     assert np.all(per <= UV_BOUND), per
