@@ -437,10 +437,15 @@ ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera
   d.tri_material = scene.tri_material;
   if (scene.normals.size() == scene.indices.size()) d.normals = scene.normals;
   check_textures(scene);
-  if (scene.uvs.size() == scene.indices.size()) d.uvs = scene.uvs;
-  if (scene.tangents.size() == scene.indices.size()) d.tangents = scene.tangents;
-  d.texels = scene.textures.texels;
-  d.textures = scene.textures.textures;
+  // texture coordinates and tangents are read only through texture maps: untextured scenes skip them
+  const bool textured = std::any_of(scene.materials.begin(), scene.materials.end(),
+                                    [](const Material& m) { return m.has_textures(); });
+  if (textured) {
+    if (scene.uvs.size() == scene.indices.size()) d.uvs = scene.uvs;
+    if (scene.tangents.size() == scene.indices.size()) d.tangents = scene.tangents;
+    d.texels = scene.textures.texels;
+    d.textures = scene.textures.textures;
+  }
   for (const Material& m : scene.materials) d.alpha_tested |= m.alpha_mode != AlphaMode::Opaque ? 1u : 0u;
   d.sphere_material = scene.sphere_material;
   d.materials = scene.materials;
