@@ -67,15 +67,17 @@ cutrace_layer(builders
   SOURCES builders/accel_builder.cpp builders/bvh_builder.cpp builders/cwbvh_builder.cpp
           builders/hierarchical_grid_builder.cpp builders/kdtree_builder.cpp builders/lbvh_builder.cpp
           builders/uniform_grid_builder.cpp builders/bvh_wide_cpu_builder.cpp builders/structure_file.cpp
+          builders/instance_builder.cpp
   CUDA_SOURCES builders/cuda/gpu_bvh_builder.cu
   DEPS cutrace_accel)
 
 cutrace_layer(trace
   SOURCES trace/tracer.cpp trace/ray_io.cpp trace/point_queries.cpp trace/cpu/cpu_backend.cpp
-          trace/cpu/cpu_points.cpp trace/cpu/cpu_walk.cpp trace/cpu/wide_kernels.cpp
+          trace/cpu/cpu_points.cpp trace/cpu/cpu_walk.cpp trace/cpu/wide_kernels.cpp trace/cpu/cpu_instances.cpp
   CUDA_SOURCES trace/cuda/brute_force_launch.cu trace/cuda/cuda_backend.cu trace/cuda/device_info.cu
                trace/cuda/trace_bvh.cu trace/cuda/trace_cwbvh.cu trace/cuda/trace_grid.cu
                trace/cuda/trace_kdtree.cu trace/cuda/wavefront.cu trace/cuda/cuda_points.cu trace/cuda/cuda_walk.cu
+               trace/cuda/cuda_instances.cu
   NO_CUDA_SOURCES trace/no_cuda.cpp
   DEPS cutrace_builders cutrace_scene)
 

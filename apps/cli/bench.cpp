@@ -21,6 +21,7 @@
 #include "cutrace/core/rng.h"
 #include "cutrace/render/ray_kinds.h"
 #include "cutrace/scene/loaders.h"
+#include "cutrace/scene/procedural.h"
 #include "cutrace/trace/point_queries.h"
 #include "cutrace/trace/ray_io.h"
 #include "cutrace/trace/tracer.h"
@@ -64,7 +65,8 @@ std::vector<Ray> make_rays(RayKind kind, const View& view, const Scene& scene, c
   return out;
 }
 
-/// Compares hits of sampled rays with the CPU brute force. Returns the number of disagreements
+/// Compares hits of sampled rays with the CPU brute force (instanced scenes: the CPU's scalar
+/// instanced BVH traversal). Returns the number of disagreements
 /// (near-ties, two hits within 1e-6 relative, are not disagreements).
 size_t validate(const Scene& scene, const TraceOptions& opt, const std::vector<Ray>& rays, bool any_hit,
                 const std::vector<Hit>& hits, const std::vector<uint8_t>& occ, size_t samples, size_t* checked) {
@@ -79,6 +81,10 @@ size_t validate(const Scene& scene, const TraceOptions& opt, const std::vector<R
   }
   TraceOptions ref_opt;
   ref_opt.triangle = opt.triangle;
+  if (scene.has_instances()) {  // brute force over every instance's triangles is out of reach
+    ref_opt.accel = AccelKind::Bvh;
+    ref_opt.cpu_traversal = CpuTraversal::Scalar;
+  }
   Tracer ref(scene, ref_opt);
   size_t bad = 0;
   if (any_hit) {
@@ -239,6 +245,8 @@ int run_bench(const BenchOptions& o) {
   const TriangleAlgo algo = parse_triangle_algo(o.triangle);
   const CpuTraversal cpu_traversal = parse_cpu_traversal(o.cpu_traversal);
   if (o.runs < 1) throw Error("--runs must be at least 1");
+  if (o.instances > 0 && (kinds.size() != 1 || kinds[0] != RayKind::Primary || query_points))
+    throw Error("--instances traces primary rays only (--ray-kind primary, --query rays)");
   const std::string card = device == DeviceKind::Cuda ? cuda_device_description() : cpu_description(o.threads);
   if (device == DeviceKind::Cuda) {
     std::string why;
@@ -261,9 +269,11 @@ int run_bench(const BenchOptions& o) {
 
   for (const View& view : views) {
     const auto t_load = Clock::now();
-    const Scene scene = load_scene(o.scenes_dir + "/" + view.mesh);
+    Scene scene = load_scene(o.scenes_dir + "/" + view.mesh);
     const double load_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_load).count();
-    const CameraFrame frame = make_camera_frame(view.cam, o.width, o.height);
+    const uint32_t mesh_triangles = scene.num_triangles();
+    if (o.instances > 0) scene = make_instance_grid(scene, o.instances);
+    const CameraFrame frame = make_camera_frame(o.instances > 0 ? default_camera(scene) : view.cam, o.width, o.height);
     std::vector<Ray> primary(size_t(o.width) * o.height);
     for (uint32_t j = 0; j < o.height; ++j)
       for (uint32_t i = 0; i < o.width; ++i) primary[size_t(j) * o.width + i] = primary_ray(frame, i, j);
@@ -342,7 +352,11 @@ int run_bench(const BenchOptions& o) {
         nlohmann::json rec;
         rec["scene"] = view.name;
         rec["query"] = "rays";
-        rec["triangles"] = scene.num_triangles();
+        rec["triangles"] = mesh_triangles;
+        if (o.instances > 0) {
+          rec["instances"] = o.instances;
+          rec["effective_triangles"] = uint64_t(mesh_triangles) * o.instances;
+        }
         rec["accel"] = to_string(accel);
         const bool binary = structure_info(accel).binary_bvh;
         rec["builder"] = binary ? nlohmann::json(to_string(builder)) : nlohmann::json(nullptr);
@@ -483,6 +497,11 @@ Command add_bench_command(CLI::App& app) {
   cmd->add_option("--threads", bo->threads, "CPU threads (0 = all)")->check(threads_range());
   cmd->add_option("-o,--out", bo->out, "Result file, JSON lines (default: bench/results/bench-<device>-<date>.jsonl)");
   cmd->add_option("--commit", bo->commit, "Commit id to record (default: the one configured)");
+  cmd->add_option("--instances", bo->instances,
+                  "Trace each view's mesh as N instances on a grid with random rotations and scales (primary rays, "
+                  "the grid's default camera); 0: the mesh itself")
+      ->capture_default_str()
+      ->check(number_in(0, 1 << 26));
   cmd->add_option("--save-rays", bo->save_rays,
                   "Folder for the rays of each scene and kind (<scene>-<kind>.rays) and each structure's hits "
                   "(<scene>-<kind>-<accel>.hits, .occ for shadow/ao), raw formats of docs/raw_rays.md");

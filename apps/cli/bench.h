@@ -34,6 +34,10 @@ struct BenchOptions {
   /// structure's answers (`<scene>-<kind>-<accel>.hits`, or `.occ` for any-hit kinds), in the raw
   /// formats of docs/raw_rays.md, so other engines can be measured and checked on the same rays.
   std::string save_rays;
+  /// Nonzero: each view's mesh is traced as this many instances (Scene::instances) on a grid with
+  /// random rotations and scales (make_instance_grid), seen by the default camera of the grid;
+  /// primary rays only, validated against the CPU's scalar instanced BVH (docs/instancing.md).
+  uint32_t instances = 0;
 };
 
 /// Runs the benchmark, prints a table, writes the records. Returns 0, or 4 when a validation failed.

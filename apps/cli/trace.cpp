@@ -22,6 +22,9 @@ struct TraceCommand {
   std::string scene, rays, points, out, accel = "bvh", device = "auto", triangle = "watertight", query = "closest",
                                               inside = "parity";
   std::string structure;  ///< --structure FILE (cutrace build) instead of building --accel
+  std::string instance_ids;  ///< --instance-ids FILE: closest hit's instance per ray (instanced scenes)
+  uint32_t ray_mask = 0xFFFFFFFFu;
+  bool keep_instances = false;
   float grid_lambda = BuildOptions{}.grid_density;
   unsigned threads = 0;
   uint32_t nsamples = 1;
@@ -51,6 +54,7 @@ TraceOptions trace_options(const TraceCommand& c) {
   opt.build.threads = c.threads;
   opt.build.grid_density = c.grid_lambda;
   opt.threads = c.threads;
+  opt.ray_mask = c.ray_mask;
   return opt;
 }
 
@@ -112,9 +116,15 @@ int run_trace(const TraceCommand& c) {
   const std::vector<Ray> rays = read_rays(c.rays);  // checked before the scene is loaded: fail fast
   check_output_path(c.out);
   const TraceOptions opt = trace_options(c);
+  if (!c.instance_ids.empty() && (q != Query::Closest || !c.keep_instances))
+    throw Error("--instance-ids goes with --query closest and --keep-instances");
+  if (!c.instance_ids.empty()) check_output_path(c.instance_ids);
   const auto t_load = Clock::now();
-  const Scene scene = load_scene(c.scene);
+  LoadOptions load;
+  load.keep_instances = c.keep_instances;
+  const Scene scene = load_scene(c.scene, load);
   const double load_ms = ms_since(t_load);
+  if (scene.has_instances() && !c.structure.empty()) throw Error("--structure: saved structures hold one-level scenes, not instances");
   const auto t_build = Clock::now();
   const std::unique_ptr<Tracer> owned =
       c.structure.empty() ? std::make_unique<Tracer>(scene, opt) : Tracer::load(c.structure, opt, &scene);
@@ -126,9 +136,12 @@ int run_trace(const TraceCommand& c) {
   std::vector<uint8_t> occ(q == Query::Any ? n : 0);
   std::vector<uint32_t> counts(q == Query::Count ? n : 0), splits(q == Query::List ? n + 1 : 0);
   std::vector<ListedHit> listed;
+  std::vector<uint32_t> instance(c.instance_ids.empty() ? 0 : n);
   std::vector<double> ms;
   for (int r = 0; r < c.runs && n > 0; ++r) {
-    if (q == Query::Closest) tracer.closest_hit(rays.data(), n, hits.data(), filter);
+    if (q == Query::Closest && !instance.empty())
+      tracer.closest_hit_instances(rays.data(), n, hits.data(), InstanceArrays{nullptr, instance.data()});
+    else if (q == Query::Closest) tracer.closest_hit(rays.data(), n, hits.data(), filter);
     else if (q == Query::Any) tracer.any_hit(rays.data(), n, occ.data(), filter);
     else if (q == Query::Count) tracer.count_hits(rays.data(), n, counts.data(), filter);
     else tracer.list_hits(rays.data(), n, splits.data(), [&](size_t total) {
@@ -138,6 +151,7 @@ int run_trace(const TraceCommand& c) {
     ms.push_back(tracer.last_timing().trace_ms);
   }
   if (q == Query::Closest) write_hits(c.out, hits.data(), n);
+  if (!instance.empty()) write_counts(c.instance_ids, instance.data(), n);
   else if (q == Query::Any) write_occlusion(c.out, occ.data(), n);
   else if (q == Query::Count) write_counts(c.out, counts.data(), n);
   else write_listed_hits(c.out, listed.data(), listed.size());
@@ -194,6 +208,15 @@ Command add_trace_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--device", c->device, "cpu, cuda, cuda:N, or auto (cuda:0 when a GPU is usable)")->capture_default_str();
   cmd->add_option("--structure", c->structure, "Structure saved by `cutrace build` for this scene (instead of building --accel)");
+  cmd->add_flag("--keep-instances", c->keep_instances,
+                "glTF nodes sharing a mesh and JSON mesh instances traced as instances (docs/instancing.md): hits "
+                "carry the primitive id within the mesh; ray queries closest and any only");
+  cmd->add_option("--instance-ids", c->instance_ids,
+                  "With --keep-instances and --query closest: the instance of each ray's hit, uint32 per ray "
+                  "(4294967295 on a miss)");
+  cmd->add_option("--ray-mask", c->ray_mask, "Instanced scenes: the rays' visibility mask (an instance is seen when "
+                                             "ray mask & instance mask != 0)")
+      ->capture_default_str();
   cmd->add_flag("--any-hit", c->any_hit, "The same as --query any: write 1 (something in [tmin, tmax]) or 0 per ray");
   cmd->add_option("--triangle", c->triangle, "ray-triangle test (lecture and moller-trumbore with --accel brute)")
       ->capture_default_str();

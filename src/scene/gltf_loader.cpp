@@ -53,9 +53,6 @@ bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, in
   return true;
 }
 
-/// The triangles a glTF file may expand to when nodes share meshes (flattened instances).
-constexpr uint64_t kMaxInstancedGltfTriangles = uint64_t(1) << 26;
-
 /// Little-endian uint32 at `p`.
 uint32_t get_u32(const char* p) {
   const auto* b = reinterpret_cast<const unsigned char*>(p);
@@ -100,7 +97,8 @@ struct AccessorData {
 
 class GltfReader {
  public:
-  GltfReader(const std::string& path, const tinygltf::Model& model) : path_(path), model_(model) {}
+  GltfReader(const std::string& path, const tinygltf::Model& model, const LoadOptions& opt)
+      : path_(path), model_(model), keep_instances_(opt.keep_instances) {}
 
   Scene read() {
     add_materials();
@@ -109,7 +107,10 @@ class GltfReader {
       fail("default scene " + std::to_string(scene) + " does not exist");
     check_instancing(scene);
     place_lights_ = true;  // the one walk that builds the scene also places its KHR_lights_punctual lights
-    for_each_mesh_use(scene, [this](int mesh, const detail::Affine& xf) { add_mesh(mesh, xf); });
+    for_each_mesh_use(scene, [this](int mesh, const detail::Affine& xf) {
+      if (keep_instances_ && shared_[static_cast<size_t>(mesh)]) add_instance(mesh, xf);
+      else add_mesh(mesh, xf);
+    });
     place_lights_ = false;
     detail::finalize_mesh(&scene_);
     return std::move(scene_);
@@ -218,23 +219,60 @@ class GltfReader {
     return n;
   }
 
-  /// Meshes used by several nodes are copied into the one mesh cutrace traces (instances are
-  /// flattened): before anything is copied, the triangles this makes are limited to
-  /// kMaxInstancedGltfTriangles (docs/scene_format.md), so that a small file cannot ask for
-  /// unbounded memory. A file whose meshes are each used once has no limit of its own.
+  /// Finds the meshes used by several nodes (shared_). Unless instances are kept, they are copied
+  /// into the one mesh cutrace traces (instances are flattened): before anything is copied, the
+  /// triangles this makes are limited to detail::kMaxFlattenedTriangles (docs/scene_format.md), so
+  /// that a small file cannot ask for unbounded memory. A file whose meshes are each used once, or
+  /// whose instances are kept (each mesh then stored once), has no limit of its own.
   void check_instancing(int scene) {
     std::vector<bool> used(model_.meshes.size(), false);
+    shared_.assign(model_.meshes.size(), false);
     uint64_t expanded = 0;
     int shared = -1;  // a mesh used more than once
     for_each_mesh_use(scene, [&](int mesh, const detail::Affine&) {
       expanded += mesh_triangles(mesh);
-      if (used[static_cast<size_t>(mesh)]) shared = mesh;
+      if (used[static_cast<size_t>(mesh)]) {
+        shared = mesh;
+        shared_[static_cast<size_t>(mesh)] = true;
+      }
       used[static_cast<size_t>(mesh)] = true;
     });
-    if (shared >= 0 && expanded > kMaxInstancedGltfTriangles)
+    if (!keep_instances_ && shared >= 0 && expanded > detail::kMaxFlattenedTriangles)
       fail("instancing: nodes share meshes (mesh " + std::to_string(shared) + " among them) and expand to " +
-           std::to_string(expanded) + " triangles, more than the " + std::to_string(kMaxInstancedGltfTriangles) +
+           std::to_string(expanded) + " triangles, more than the " + std::to_string(detail::kMaxFlattenedTriangles) +
            " allowed for flattened instances");
+  }
+
+  /// A use of a shared mesh kept as an instance: the mesh is read once into Scene::meshes (in its
+  /// own coordinates, with this file's materials) and placed by the node's world transform. A use
+  /// whose transform is singular (a zero scale: nothing a ray can hit is lost) is copied as usual.
+  void add_instance(int mesh, const detail::Affine& xf) {
+    Transform3x4 t;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c) t.m[r][c] = float(xf.m[r][c]);
+    try {
+      inverse_transform(t, "node transform");
+    } catch (const Error&) {
+      return add_mesh(mesh, xf);
+    }
+    if (mesh_slot_.empty()) mesh_slot_.assign(model_.meshes.size(), UINT32_MAX);
+    uint32_t& slot = mesh_slot_[static_cast<size_t>(mesh)];
+    if (slot == UINT32_MAX) {
+      Scene placed = std::move(scene_);  // add_mesh fills scene_: read the mesh alone
+      scene_ = Scene{};
+      scene_.materials = placed.materials;
+      scene_.material_names = placed.material_names;
+      add_mesh(mesh, detail::Affine());
+      detail::finalize_mesh(&scene_);
+      Scene alone = std::move(scene_);
+      scene_ = std::move(placed);
+      slot = static_cast<uint32_t>(scene_.meshes.size());
+      scene_.meshes.push_back(std::move(alone));
+    }
+    Instance in;
+    in.mesh = slot;
+    in.transform = t;
+    scene_.instances.push_back(in);
   }
 
   /// The meshes under root node `root`, with the node transforms composed down the tree
@@ -374,16 +412,22 @@ class GltfReader {
   Scene scene_;
   std::vector<uint32_t> material_index_;  // glTF material → index in scene_.materials
   std::vector<bool> visited_;
+  bool keep_instances_ = false;  ///< LoadOptions::keep_instances
+  std::vector<bool> shared_;     ///< meshes used by several nodes
+  std::vector<uint32_t> mesh_slot_;  ///< glTF mesh → index in scene_.meshes (UINT32_MAX: not yet read)
   bool place_lights_ = false;  ///< for_each_node_mesh also adds the nodes' lights (the scene-building walk only)
 };
 
 }  // namespace
 
-Scene load_gltf(const std::string& path) {
-  return load_gltf_from_memory(read_file_string(path), path, detail::parent_folder(path));
+Scene load_gltf(const std::string& path) { return load_gltf(path, LoadOptions{}); }
+
+Scene load_gltf(const std::string& path, const LoadOptions& opt) {
+  return load_gltf_from_memory(read_file_string(path), path, detail::parent_folder(path), opt);
 }
 
-Scene load_gltf_from_memory(std::string_view data, const std::string& path, const std::string& folder) {
+Scene load_gltf_from_memory(std::string_view data, const std::string& path, const std::string& folder,
+                            const LoadOptions& opt) {
   if (data.size() > UINT32_MAX) throw Error(path, 0, "file larger than 4 GiB");
   const bool binary = data.compare(0, 4, "glTF") == 0;
   // tinygltf converts JSON values recursively: a deep nesting would overflow the stack
@@ -404,7 +448,7 @@ Scene load_gltf_from_memory(std::string_view data, const std::string& path, cons
     while (!msg.empty() && (msg.back() == '\n' || msg.back() == ' ')) msg.pop_back();
     throw Error(path, 0, "glTF: " + (msg.empty() ? std::string("cannot be parsed") : msg));
   }
-  return GltfReader(path, model).read();
+  return GltfReader(path, model, opt).read();
 }
 
 }  // namespace cutrace

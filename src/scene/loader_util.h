@@ -12,6 +12,11 @@
 
 namespace cutrace::detail {
 
+/// The triangles a scene file may expand to when it places a mesh several times and the copies
+/// are flattened into one mesh (glTF nodes sharing a mesh, JSON mesh instances), so that a small
+/// file cannot ask for unbounded memory (docs/scene_format.md).
+constexpr uint64_t kMaxFlattenedTriangles = uint64_t(1) << 26;
+
 /// The extension of `path` in lower case, with its dot (".obj"); empty when there is none.
 std::string lower_extension(const std::string& path);
 

@@ -229,4 +229,47 @@ Scene make_quad_grid(uint32_t n, float size) {
   return make_mesh(std::move(pos), std::move(idx));
 }
 
+Scene make_instance_grid(const Scene& mesh, uint32_t count, uint64_t seed) {
+  if (mesh.num_triangles() == 0 || mesh.num_spheres() != 0 || mesh.has_instances())
+    throw Error("instance grid: the mesh must hold triangles only (no spheres, no instances)");
+  if (count == 0) throw Error("instance grid: at least one instance");
+  Scene out;
+  out.meshes.push_back(mesh);
+  Scene& m = out.meshes.back();
+  m.lights.clear();
+  m.spot_lights.clear();
+  m.directional_lights.clear();
+  m.camera.reset();
+  const Aabb b = mesh.bounds();
+  const Vec3f c = b.center();
+  const double diag = double(length(b.extent()));
+  const uint32_t side = uint32_t(std::ceil(std::sqrt(double(count))));
+  Pcg32 rng(seed);
+  auto unit = [&] { return 2.0 * double(rng.next_float()) - 1.0; };
+  for (uint32_t i = 0; i < count; ++i) {
+    double axis[3] = {unit(), unit(), unit() + 1e-3};
+    const double len = std::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
+    for (double& a : axis) a /= len;
+    const double angle = 3.141592653589793 * unit(), co = std::cos(angle), si = std::sin(angle), k = 1.0 - co;
+    const double x = axis[0], y = axis[1], z = axis[2];
+    const double r[3][3] = {{co + x * x * k, x * y * k - z * si, x * z * k + y * si},
+                            {y * x * k + z * si, co + y * y * k, y * z * k - x * si},
+                            {z * x * k - y * si, z * y * k + x * si, co + z * z * k}};
+    const double scale = 1.0 + 0.2 * unit();
+    const double at[3] = {1.25 * diag * double(i % side), 1.25 * diag * double(i / side), 0.25 * diag * unit()};
+    // about the mesh's centre: p ↦ at + s·R·(p − c)
+    Instance in;
+    for (int row = 0; row < 3; ++row) {
+      double shift = at[row];
+      for (int col = 0; col < 3; ++col) {
+        in.transform.m[row][col] = float(scale * r[row][col]);
+        shift -= scale * r[row][col] * double(c[col]);
+      }
+      in.transform.m[row][3] = float(shift);
+    }
+    out.instances.push_back(in);
+  }
+  return out;
+}
+
 }  // namespace cutrace

@@ -6,6 +6,7 @@
 
 #include "cutrace/core/error.h"
 #include "cutrace/geometry/primitive.h"
+#include "scene/loader_util.h"
 
 namespace cutrace {
 
@@ -15,6 +16,13 @@ Aabb Scene::bounds() const {
   for (const Sphere& s : spheres) {
     b.extend(s.center - Vec3f(s.radius));
     b.extend(s.center + Vec3f(s.radius));
+  }
+  for (const Instance& in : instances) {  // the corners of each mesh's box, placed
+    if (in.mesh >= meshes.size()) continue;
+    const Aabb m = meshes[in.mesh].bounds();
+    if (m.empty()) continue;
+    for (int corner = 0; corner < 8; ++corner)
+      b.extend(in.transform.point(Vec3f(corner & 1 ? m.hi.x : m.lo.x, corner & 2 ? m.hi.y : m.lo.y, corner & 4 ? m.hi.z : m.lo.z)));
   }
   return b;
 }
@@ -71,12 +79,21 @@ void Scene::append(const Scene& o) {
   stats.dropped_triangles += o.stats.dropped_triangles;
   stats.degenerate_triangles += o.stats.degenerate_triangles;
   stats.polygons_triangulated += o.stats.polygons_triangulated;
+  const uint32_t mbase = static_cast<uint32_t>(meshes.size());
+  meshes.insert(meshes.end(), o.meshes.begin(), o.meshes.end());
+  for (Instance in : o.instances) {
+    in.mesh += mbase;
+    instances.push_back(in);
+  }
 }
 
 size_t Scene::memory_bytes() const {
+  size_t meshes_bytes = 0;
+  for (const Scene& m : meshes) meshes_bytes += m.memory_bytes();
   return positions.size() * sizeof(Vec3f) + indices.size() * sizeof(uint32_t) +
          tri_material.size() * sizeof(uint32_t) + normals.size() * sizeof(Vec3f) + spheres.size() * sizeof(Sphere) +
-         sphere_material.size() * sizeof(uint32_t) + materials.size() * sizeof(Material);
+         sphere_material.size() * sizeof(uint32_t) + materials.size() * sizeof(Material) +
+         instances.size() * sizeof(Instance) + meshes_bytes;
 }
 
 std::vector<PackedTriangle> Scene::packed_triangles() const {
@@ -106,6 +123,90 @@ std::vector<PackedPrim> Scene::packed_primitives() const {
     out.push_back(degenerate ? pack_triangle(v0, v0, v0, t) : pack_triangle(v0, v1, v2, t));
   }
   for (uint32_t k = 0; k < num_spheres(); ++k) out.push_back(pack_sphere(spheres[k], num_triangles() + k));
+  return out;
+}
+
+Transform3x4 inverse_transform(const Transform3x4& t, const std::string& what) {
+  double a[3][4];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c) {
+      a[r][c] = double(t.m[r][c]);
+      if (!std::isfinite(a[r][c])) throw Error(what + ": transform entry (" + std::to_string(r) + ", " + std::to_string(c) + ") is not finite");
+    }
+  // the inverse of the linear part by cofactors: inv[i][j] = cof[j][i] / det
+  double cof[3][3];
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) {
+      const int i1 = (i + 1) % 3, i2 = (i + 2) % 3, j1 = (j + 1) % 3, j2 = (j + 2) % 3;
+      cof[i][j] = a[i1][j1] * a[i2][j2] - a[i1][j2] * a[i2][j1];
+    }
+  const double det = a[0][0] * cof[0][0] + a[0][1] * cof[0][1] + a[0][2] * cof[0][2];
+  double scale = 1.0;
+  for (int c = 0; c < 3; ++c) scale *= std::sqrt(a[0][c] * a[0][c] + a[1][c] * a[1][c] + a[2][c] * a[2][c]);
+  if (!(std::fabs(det) > std::ldexp(scale, -40)))
+    throw Error(what + ": transform is not invertible (determinant " + std::to_string(det) + ")");
+  Transform3x4 inv;
+  for (int i = 0; i < 3; ++i) {
+    double shift = 0.0;
+    for (int j = 0; j < 3; ++j) {
+      const double v = cof[j][i] / det;
+      inv.m[i][j] = float(v);
+      shift -= v * a[j][3];
+    }
+    inv.m[i][3] = float(shift);
+    for (int j = 0; j < 4; ++j)
+      if (!std::isfinite(inv.m[i][j])) throw Error(what + ": the inverse transform overflows float");
+  }
+  return inv;
+}
+
+Transform3x4 make_transform(const double (&rows)[12], const std::string& what) {
+  Transform3x4 t;
+  for (int k = 0; k < 12; ++k) {
+    const double v = rows[k];
+    if (!(std::fabs(v) <= 3.4028234663852886e38)) throw Error(what + ": transform entry " + std::to_string(k) + " is not a finite float");
+    t.m[k / 4][k % 4] = float(v);
+  }
+  inverse_transform(t, what);
+  return t;
+}
+
+void Scene::check_instances() const {
+  for (size_t m = 0; m < meshes.size(); ++m)
+    if (!meshes[m].spheres.empty() || meshes[m].has_instances())
+      throw Error("mesh " + std::to_string(m) + " of the instances: meshes hold triangles only (no spheres, no instances of their own)");
+  for (size_t i = 0; i < instances.size(); ++i) {
+    const std::string what = "instance " + std::to_string(i);
+    if (instances[i].mesh >= meshes.size())
+      throw Error(what + ": mesh " + std::to_string(instances[i].mesh) + " does not exist (" + std::to_string(meshes.size()) + " meshes)");
+    inverse_transform(instances[i].transform, what);
+  }
+}
+
+Scene Scene::flattened() const {
+  check_instances();
+  Scene out;
+  out.materials = materials;
+  out.material_names = material_names;
+  for (const Instance& in : instances) {
+    Scene copy = meshes[in.mesh];
+    detail::Affine xf;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c) xf.m[r][c] = double(in.transform.m[r][c]);
+    detail::transform_scene(&copy, xf);
+    copy.lights.clear();
+    copy.spot_lights.clear();
+    copy.directional_lights.clear();
+    out.append(copy);
+  }
+  Scene own = *this;  // its materials are out's first ones, by name: append keeps their indices
+  own.meshes.clear();
+  own.instances.clear();
+  out.append(own);
+  out.camera = camera;
+  out.ambient = ambient;
+  out.background = background;
+  out.stats = stats;
   return out;
 }
 

@@ -59,7 +59,8 @@ Error number_error(const std::string& path, std::string_view text, const json::e
 
 class JsonSceneReader {
  public:
-  JsonSceneReader(const std::string& name, const std::string& folder) : path_(name), folder_(folder) {}
+  JsonSceneReader(const std::string& name, const std::string& folder, const LoadOptions& opt)
+      : path_(name), folder_(folder), keep_instances_(opt.keep_instances) {}
 
   Scene read(std::string_view text) {
     check_json_depth(text, path_, kMaxJsonDepth, /*comments=*/true);
@@ -269,19 +270,77 @@ class JsonSceneReader {
     return xf;
   }
 
+  /// "transform" or "matrix" of `j` (neither: none).
+  std::optional<detail::Affine> placement(const json& j, const std::string& p) const {
+    const json* tj = member(j, "transform");
+    const json* mj = member(j, "matrix");
+    if (tj && mj) fail(p, "give either 'transform' or 'matrix', not both");
+    if (tj) return transform(*tj, p + ".transform");
+    if (mj) return matrix(*mj, p + ".matrix");
+    return std::nullopt;
+  }
+
+  /// "instances": [{"transform" | "matrix", "mask"}, …] of a mesh entry: the mesh placed once per
+  /// entry — as Scene::instances over one copy of it when instances are kept, else copied (up
+  /// to detail::kMaxFlattenedTriangles in all, as glTF instancing).
+  void instances(const json& j, const std::string& p, Scene m) {
+    if (!j.is_array() || j.empty()) fail(p, "expected a non-empty array");
+    const uint32_t slot = static_cast<uint32_t>(scene_.meshes.size());
+    if (!keep_instances_ && uint64_t(m.num_triangles()) * j.size() > detail::kMaxFlattenedTriangles)
+      fail(p, std::to_string(j.size()) + " instances of " + std::to_string(m.num_triangles()) +
+                  " triangles expand to more than the " + std::to_string(detail::kMaxFlattenedTriangles) +
+                  " triangles allowed for flattened instances (load with instances kept)");
+    for (size_t i = 0; i < j.size(); ++i) {
+      const std::string q = p + "[" + std::to_string(i) + "]";
+      check_keys(j[i], q, {"transform", "matrix", "mask"});
+      const detail::Affine xf = placement(j[i], q).value_or(detail::Affine());
+      uint32_t mask = 0xFFFFFFFFu;
+      if (const json* mj = member(j[i], "mask")) {
+        if (!mj->is_number_unsigned() || mj->get<uint64_t>() > 0xFFFFFFFFull) fail(q + ".mask", "expected an integer 0 .. 2^32-1");
+        mask = mj->get<uint32_t>();
+      }
+      Instance in;
+      in.mesh = slot;
+      in.mask = mask;
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 4; ++c) in.transform.m[r][c] = float(xf.m[r][c]);
+      try {
+        inverse_transform(in.transform, "transform");
+      } catch (const Error& e) {
+        fail(q, e.what());
+      }
+      if (keep_instances_) {
+        scene_.instances.push_back(in);
+      } else {
+        if (mask != 0xFFFFFFFFu) fail(q + ".mask", "masks need the instances kept (a flattened copy has no mask)");
+        Scene copy = m;
+        detail::transform_scene(&copy, xf);
+        copy.stats.degenerate_triangles = 0;
+        detail::finalize_mesh(&copy);
+        append_mesh(copy, p);
+      }
+    }
+    if (keep_instances_) scene_.meshes.push_back(std::move(m));
+  }
+
+  void append_mesh(const Scene& m, const std::string& p) {
+    try {
+      scene_.append(m);
+    } catch (const Error& e) {
+      fail(p, e.what());
+    }
+  }
+
   void mesh(const json& j, const std::string& p) {
-    check_keys(j, p, {"path", "material", "transform", "matrix"});
+    check_keys(j, p, {"path", "material", "transform", "matrix", "instances"});
     const json* path = member(j, "path");
     if (!path) fail(p, "needs 'path'");
     const std::string file = detail::resolve_path(folder_, string(*path, p + ".path"));
     const FileLoader loader = mesh_loader(detail::lower_extension(file));
     if (!loader) fail(p + ".path", "'" + file + "' is not a mesh file (.obj, .ply, .gltf or .glb)");
-    const json* tj = member(j, "transform");
-    const json* mj = member(j, "matrix");
-    if (tj && mj) fail(p, "give either 'transform' or 'matrix', not both");
-    std::optional<detail::Affine> xf;
-    if (tj) xf = transform(*tj, p + ".transform");
-    if (mj) xf = matrix(*mj, p + ".matrix");
+    const std::optional<detail::Affine> xf = placement(j, p);
+    const json* inst = member(j, "instances");
+    if (inst && xf) fail(p, "give the transforms per instance ('instances'), not for the mesh as well");
     const json* override_j = member(j, "material");
     const uint32_t override_mat = override_j ? material_ref(*override_j, p + ".material") : 0;
     Scene m;
@@ -295,6 +354,13 @@ class JsonSceneReader {
       m.material_names = {scene_.material_names[override_mat]};
       std::fill(m.tri_material.begin(), m.tri_material.end(), 0u);
     }
+    if (inst) {
+      if (!m.spheres.empty()) fail(p + ".instances", "an instanced mesh holds triangles only");
+      m.lights.clear();
+      m.spot_lights.clear();
+      m.directional_lights.clear();
+      return instances(*inst, p + ".instances", std::move(m));
+    }
     if (xf) {
       // a transform can take vertices beyond float's range (dropped, as loaders drop NaN/Inf) and
       // flatten triangles (recounted)
@@ -302,11 +368,7 @@ class JsonSceneReader {
       m.stats.degenerate_triangles = 0;
       detail::finalize_mesh(&m);
     }
-    try {
-      scene_.append(m);
-    } catch (const Error& e) {
-      fail(p, e.what());
-    }
+    append_mesh(m, p);
   }
 
   void sphere(const json& j, const std::string& p) {
@@ -325,6 +387,7 @@ class JsonSceneReader {
   }
 
   std::string path_, folder_;
+  bool keep_instances_ = false;  ///< LoadOptions::keep_instances
   Scene scene_;
 };
 
@@ -358,24 +421,30 @@ void check_json_depth(std::string_view text, const std::string& name, size_t max
   }
 }
 
-Scene load_scene_json_from_memory(std::string_view data, const std::string& name, const std::string& folder) {
-  return JsonSceneReader(name, folder).read(data);
+Scene load_scene_json_from_memory(std::string_view data, const std::string& name, const std::string& folder,
+                                  const LoadOptions& opt) {
+  return JsonSceneReader(name, folder, opt).read(data);
 }
 
-Scene load_scene_json(const std::string& path) {
-  return load_scene_json_from_memory(read_file_string(path), path, detail::parent_folder(path));
+Scene load_scene_json(const std::string& path) { return load_scene_json(path, LoadOptions{}); }
+
+Scene load_scene_json(const std::string& path, const LoadOptions& opt) {
+  return load_scene_json_from_memory(read_file_string(path), path, detail::parent_folder(path), opt);
 }
 
-Scene load_scene(const std::string& path) {
+Scene load_scene(const std::string& path) { return load_scene(path, LoadOptions{}); }
+
+Scene load_scene(const std::string& path, const LoadOptions& opt) {
   if (path == "demo") return demo_scene();
   const std::string ext = detail::lower_extension(path);
-  const FileLoader loader = ext == ".json" ? &load_scene_json : mesh_loader(ext);
-  if (!loader) {
+  if (ext != ".json" && !mesh_loader(ext)) {
     throw Error(path, 0,
                 "unknown scene file extension '" + ext + "' (supported: .obj, .ply, .gltf, .glb, .json, or 'demo')");
   }
-  Scene scene = loader(path);
-  if (scene.num_primitives() == 0) throw Error(path, 0, "scene has no geometry");
+  Scene scene = ext == ".json" ? load_scene_json(path, opt)
+                : (ext == ".gltf" || ext == ".glb") ? load_gltf(path, opt)
+                                                    : mesh_loader(ext)(path);
+  if (scene.num_primitives() == 0 && !scene.has_instances()) throw Error(path, 0, "scene has no geometry");
   // every loader keeps finite coordinates only, but their span can still overflow float: the
   // bounds' diagonal sets the ray offsets and the default camera
   const Aabb b = scene.bounds();

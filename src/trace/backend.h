@@ -7,9 +7,26 @@
 #include <vector>
 
 #include "cutrace/accel/faces.h"
+#include "cutrace/builders/instance_builder.h"
 #include "cutrace/trace/tracer.h"
 
 namespace cutrace {
+
+/// One query of an instanced scene (accel/instances.h): closest hit into hits (+ instance_ids), or
+/// any hit into occ; arrays in host or device memory as on_device says.
+struct InstanceCall {
+  bool any_hit;
+  const Ray* rays;
+  size_t n;
+  const uint32_t* ray_masks;  ///< n masks, or null: ray_mask for every ray
+  uint32_t ray_mask;
+  Hit* hits;
+  uint32_t* instance_ids;     ///< or null
+  uint8_t* occ;
+  TraversalStats* stats;      ///< or null
+  bool on_device;
+  void* stream;
+};
 
 class Backend {
  public:
@@ -27,6 +44,8 @@ class Backend {
   virtual KernelInfo kernel_info(bool any_hit) const = 0;
   /// TraceOptions::image_width for the next queries (the CPU backend ignores it).
   virtual void set_image_width(uint32_t width) = 0;
+  /// A query of an instanced scene (the instances backends; the others throw).
+  virtual void trace_instances(const InstanceCall& call, TraceTiming& timing);
 };
 
 /// Triangle normals and spheres in primitive-id order (host), made from the scene by the Tracer.
@@ -65,6 +84,12 @@ std::unique_ptr<Backend> make_cpu_backend(BuiltAccel built, const TraceOptions& 
 std::unique_ptr<Backend> make_cuda_backend(BuiltAccel built, const TraceOptions& opt);
 /// Builds opt.accel on the GPU (builds_on_device(opt)) over `prims` (id order) and traces there.
 std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPrim> prims, const TraceOptions& opt);
+
+/// Two-level scenes: the top level and the meshes' structures on the host (CPU; bvh traced in the
+/// wide layout unless TraceOptions::cpu_traversal is scalar) or uploaded (CUDA: bvh,
+/// bvh-stackless, cwbvh), megakernel organisation.
+std::unique_ptr<Backend> make_cpu_instances_backend(BuiltInstances built, const TraceOptions& opt);
+std::unique_ptr<Backend> make_cuda_instances_backend(BuiltInstances built, const TraceOptions& opt);
 
 /// The walks on the host (parallel_for over `threads`) over `backend`'s host queries.
 std::unique_ptr<Walker> make_host_walker(Backend& backend, const FaceTable& faces, unsigned threads);

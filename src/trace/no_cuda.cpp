@@ -20,6 +20,9 @@ std::unique_ptr<Backend> make_cuda_backend(BuiltAccel, const TraceOptions&) {
 std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPrim>, const TraceOptions&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
+std::unique_ptr<Backend> make_cuda_instances_backend(BuiltInstances, const TraceOptions&) {
+  throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
+}
 std::unique_ptr<Walker> make_device_walker(Backend&, const FaceTable&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }

@@ -158,8 +158,60 @@ FaceTable FaceTable::of(const Scene& scene) {
   return f;
 }
 
+void Backend::trace_instances(const InstanceCall&, TraceTiming&) {
+  throw Error("this Tracer's scene has no instances: the *_instances queries need a Scene with instances");
+}
+
+namespace {
+
+/// The structures an instanced scene's meshes may use on `device`.
+std::string instanced_kinds(DeviceKind device) {
+  return device == DeviceKind::Cuda ? "bvh, bvh-stackless, cwbvh" : structure_names();
+}
+
+/// Throws cutrace::Error when the options do not fit an instanced scene.
+void check_instanced_options(const TraceOptions& opt) {
+  const std::string kinds = instanced_kinds(opt.device);
+  const std::string name = to_string(opt.accel);
+  if ((", " + kinds + ",").find(", " + name + ",") == std::string::npos)
+    throw Error("instanced scenes on " + std::string(to_string(opt.device)) + " take --accel " + kinds + ", not '" + name +
+                "' (or flatten the scene)");
+  if (opt.kernel != TraceKernel::Megakernel)
+    throw Error(std::string("instanced scenes run the megakernel organisation only, not --kernel ") + to_string(opt.kernel));
+  if (opt.triangle != TriangleAlgo::Watertight)
+    throw Error(std::string("instanced scenes use the watertight triangle test, not ") + to_string(opt.triangle));
+}
+
+/// The two-level build of a scene with instances: its meshes, then its own geometry (if any) as one
+/// more mesh under an identity instance.
+BuiltInstances build_scene_instances(const Scene& scene, const TraceOptions& opt) {
+  scene.check_instances();
+  std::vector<std::vector<PackedPrim>> meshes;
+  meshes.reserve(scene.meshes.size() + 1);
+  for (const Scene& m : scene.meshes) meshes.push_back(m.packed_primitives());
+  std::vector<Instance> instances = scene.instances;
+  if (scene.num_primitives() > 0) {
+    meshes.push_back(scene.packed_primitives());
+    Instance own;
+    own.mesh = uint32_t(meshes.size() - 1);
+    instances.push_back(own);
+  }
+  return build_instances(opt.accel, std::move(meshes), instances, opt.build);
+}
+
+}  // namespace
+
 Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
   check_trace_options(opt);
+  if (scene.has_instances()) {
+    check_instanced_options(opt);
+    check_device(opt.device, opt.device_index);
+    instanced_ = true;
+    BuiltInstances built = build_scene_instances(scene, opt);
+    backend_ = opt.device == DeviceKind::Cuda ? make_cuda_instances_backend(std::move(built), opt)
+                                              : make_cpu_instances_backend(std::move(built), opt);
+    return;
+  }
   faces_ = std::make_unique<const FaceTable>(FaceTable::of(scene));
   check_device(opt.device, opt.device_index);
   if (builds_on_device(opt)) {
@@ -200,7 +252,28 @@ void Tracer::any_hit_device(const Ray* d_rays, size_t n, uint8_t* d_occ, void* s
   backend_->any_hit_device(d_rays, n, d_occ, d_stats, stream, timing_);
 }
 
+void Tracer::trace_instances(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, const InstanceArrays& a,
+                             TraversalStats* stats, bool on_device, void* stream) {
+  backend_->trace_instances({any_hit, rays, n, a.ray_masks, opt_.ray_mask, hits, a.instance_ids, occ, stats, on_device, stream},
+                            timing_);
+}
+void Tracer::closest_hit_instances(const Ray* rays, size_t n, Hit* hits, const InstanceArrays& a, TraversalStats* stats) {
+  trace_instances(false, rays, n, hits, nullptr, a, stats, false, nullptr);
+}
+void Tracer::any_hit_instances(const Ray* rays, size_t n, uint8_t* occ, const InstanceArrays& a) {
+  trace_instances(true, rays, n, nullptr, occ, a, nullptr, false, nullptr);
+}
+void Tracer::closest_hit_instances_device(const Ray* d_rays, size_t n, Hit* d_hits, const InstanceArrays& a, void* stream) {
+  trace_instances(false, d_rays, n, d_hits, nullptr, a, nullptr, true, stream);
+}
+void Tracer::any_hit_instances_device(const Ray* d_rays, size_t n, uint8_t* d_occ, const InstanceArrays& a, void* stream) {
+  trace_instances(true, d_rays, n, nullptr, d_occ, a, nullptr, true, stream);
+}
+
 Walker& Tracer::walker() {
+  if (instanced_)
+    throw Error("the multi-hit queries (culling, count, list) do not run on instanced scenes: trace the flattened scene "
+                "(Scene::flattened)");
   if (!walker_)
     walker_ = opt_.device == DeviceKind::Cuda ? make_device_walker(*backend_, *faces_)
                                               : make_host_walker(*backend_, *faces_, opt_.threads);

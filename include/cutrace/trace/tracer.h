@@ -69,6 +69,9 @@ struct TraceOptions {
   /// in one process. The CPU is one device: 0.
   int device_index = 0;
   CpuTraversal cpu_traversal = CpuTraversal::Auto;  ///< CPU backend, bvh only
+  /// Instanced scenes: the mask of every ray whose call gives no per-ray masks (InstanceArrays);
+  /// a ray sees an instance when ray mask & Instance::mask ≠ 0 (as Embree's and OptiX's masks).
+  uint32_t ray_mask = 0xFFFFFFFFu;
 };
 
 const char* to_string(DeviceKind d);
@@ -145,6 +148,13 @@ struct ListedHit {
 };
 static_assert(sizeof(ListedHit) == 20, "ListedHit is the raw list record (docs/raw_rays.md)");
 
+/// Per-call arrays of the queries on instanced scenes (Scene::instances; docs/instancing.md), in
+/// the memory of the call (host, or device for the _device calls).
+struct InstanceArrays {
+  const uint32_t* ray_masks = nullptr;  ///< n ray masks, or null: TraceOptions::ray_mask for every ray
+  uint32_t* instance_ids = nullptr;     ///< closest hit: n instance ids out (kInvalidId on a miss), or null
+};
+
 class Backend;
 class Walker;
 struct FaceTable;
@@ -202,6 +212,24 @@ class Tracer {
                         const std::function<ListedHit*(size_t)>& allocate, const HitFilter& filter = {},
                         void* stream = nullptr);
 
+  // ---- instanced scenes (a Tracer over a Scene with instances; docs/instancing.md). Hits carry the
+  // primitive id within the instance's mesh; the instance id comes out in InstanceArrays. The plain
+  // closest_hit/any_hit calls above run the same traversal with TraceOptions::ray_mask and drop
+  // the instance ids. The multi-hit queries refuse instanced scenes (cutrace::Error).
+
+  /// Whether the Tracer traces a two-level scene.
+  bool instanced() const { return instanced_; }
+  /// Nearest hit of each ray among the instances its mask sees (host arrays; instanced Tracers only).
+  void closest_hit_instances(const Ray* rays, size_t n, Hit* hits, const InstanceArrays& arrays,
+                             TraversalStats* stats = nullptr);
+  /// 1 when an instance the ray's mask sees is hit within [tmin, tmax] (host arrays).
+  void any_hit_instances(const Ray* rays, size_t n, uint8_t* occluded, const InstanceArrays& arrays);
+  /// Device-array variants (CUDA backend only).
+  void closest_hit_instances_device(const Ray* d_rays, size_t n, Hit* d_hits, const InstanceArrays& arrays,
+                                    void* stream = nullptr);
+  void any_hit_instances_device(const Ray* d_rays, size_t n, uint8_t* d_occluded, const InstanceArrays& arrays,
+                                void* stream = nullptr);
+
   const TraceOptions& options() const { return opt_; }
   /// Sets TraceOptions::image_width for the next queries (0: rays in the order given).
   void set_image_width(uint32_t width);
@@ -219,7 +247,10 @@ class Tracer {
   std::unique_ptr<Backend> backend_;
   std::unique_ptr<const FaceTable> faces_;  ///< normals and spheres in id order (culling)
   std::unique_ptr<Walker> walker_;  ///< made on the first multi-hit query
+  bool instanced_ = false;          ///< a two-level scene (backend_ is an instances backend)
   Walker& walker();
+  void trace_instances(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, const InstanceArrays& arrays,
+                       TraversalStats* stats, bool on_device, void* stream);
 };
 
 }  // namespace cutrace

@@ -1,0 +1,136 @@
+// CPU backend of two-level scenes (accel/instances.h): the top-level BVH with the instance leaf
+// over every mesh's structure, one ray per iteration on all cores; bvh meshes in the wide layout
+// (accel/bvh_wide_cpu.h) unless the scalar traversal is asked for.
+#include <chrono>
+#include <type_traits>
+#include <vector>
+
+#include "builders/bvh_wide_cpu_builder.h"
+#include "cutrace/accel/dispatch.h"
+#include "cutrace/accel/instances.h"
+#include "cutrace/core/error.h"
+#include "cutrace/core/parallel.h"
+#include "trace/backend.h"
+#include "trace/cpu/wide_kernels.h"
+
+namespace cutrace {
+namespace {
+
+constexpr size_t kRayGrain = 64;
+
+/// A bvh mesh in the CPU's wide layout, as the instance leaf runs it (MeshLevel's interface).
+struct WideMeshLevel {
+  struct View {
+    WideBvhView wide;
+    RebaseFrame rebase;
+    CpuIsa isa;
+  };
+  template <bool AnyHit, bool Stats>
+  static Hit trace(const View& v, const Ray& ray, TraversalStats* stats) {
+    if (!Stats) return wide_trace_ray(v.isa, v.wide, v.rebase, AnyHit, ray);
+    Hit h = miss_hit();
+    uint8_t occ = 0;
+    wide_trace(v.isa, v.wide, v.rebase, AnyHit, &ray, 1, &h, &occ, stats);
+    // an any-hit query reports only whether something was hit: a hit at tmin stands for it
+    if (AnyHit && occ) h = Hit{ray.tmin, 0u, 0.f, 0.f};
+    return h;
+  }
+};
+
+class CpuInstancesBackend final : public Backend {
+ public:
+  CpuInstancesBackend(BuiltInstances built, const TraceOptions& opt) : opt_(opt), built_(std::move(built)) {
+    if (built_.kind != AccelKind::Bvh || opt.cpu_traversal == CpuTraversal::Scalar) return;
+    isa_ = resolve_cpu_isa(opt.cpu_traversal);
+    const auto t0 = std::chrono::steady_clock::now();
+    wide_.reserve(built_.meshes.size());
+    size_t nodes = 0;
+    for (const BuiltAccel& m : built_.meshes) {
+      wide_.push_back(build_wide_bvh_cpu(m.view_as<BvhView>(m.blob.data()), m.prims.data()));
+      nodes += wide_.back().nodes.size();
+    }
+    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    built_.stats.build_ms += ms;
+    built_.stats.details += std::string("; CPU traversal of the meshes: 8-wide ") + to_string(isa_) + " layout, " +
+                            std::to_string(nodes) + " nodes, converted in " + std::to_string(ms) + " ms";
+  }
+
+  void closest_hit(const Ray* rays, size_t n, Hit* hits, TraversalStats* stats, TraceTiming& timing) override {
+    trace_instances({false, rays, n, nullptr, opt_.ray_mask, hits, nullptr, nullptr, stats, false, nullptr}, timing);
+  }
+  void any_hit(const Ray* rays, size_t n, uint8_t* occ, TraversalStats* stats, TraceTiming& timing) override {
+    trace_instances({true, rays, n, nullptr, opt_.ray_mask, nullptr, nullptr, occ, stats, false, nullptr}, timing);
+  }
+  void closest_hit_device(const Ray*, size_t, Hit*, TraversalStats*, void*, TraceTiming&) override { host_only(); }
+  void any_hit_device(const Ray*, size_t, uint8_t*, TraversalStats*, void*, TraceTiming&) override { host_only(); }
+  size_t accel_bytes() const override {
+    size_t b = built_.bytes();
+    for (const WideBvhCpu& w : wide_) b += w.bytes();
+    return b;
+  }
+  const AccelBuildStats& build_stats() const override { return built_.stats; }
+  KernelInfo kernel_info(bool) const override { return KernelInfo{}; }
+  void set_image_width(uint32_t) override {}
+
+  void trace_instances(const InstanceCall& c, TraceTiming& timing) override {
+    if (c.on_device) host_only();
+    const auto t0 = std::chrono::steady_clock::now();
+    if (!wide_.empty()) {
+      std::vector<WideMeshLevel::View> views;
+      for (size_t m = 0; m < wide_.size(); ++m)
+        views.push_back({wide_[m].view(built_.meshes[m].prims.data()), built_.meshes[m].rebase, isa_});
+      run<WideMeshLevel>(views, c);
+    } else {
+      dispatch_accel(built_.kind, [&](auto tag) {
+        using Accel = typename decltype(tag)::type;
+        std::vector<typename MeshLevel<Accel>::View> views;
+        for (const BuiltAccel& m : built_.meshes)
+          views.push_back({m.view_as<typename Accel::View>(m.blob.data()), m.prims.data(), m.rebase});
+        run<MeshLevel<Accel>>(views, c);
+      });
+    }
+    timing.trace_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  }
+
+ private:
+  [[noreturn]] static void host_only() {
+    throw Error("the CPU backend takes host arrays; the *_device queries need the CUDA backend");
+  }
+
+  template <class Mesh>
+  void run(const std::vector<typename Mesh::View>& views, const InstanceCall& c) const {
+    const InstancesView<Mesh> v{built_.top_view(), built_.records.data(), views.data(), built_.rebase};
+    auto loop = [&](auto any_tag, auto stats_tag) {
+      constexpr bool AnyHit = decltype(any_tag)::value, Stats = decltype(stats_tag)::value;
+      parallel_for(c.n, kRayGrain, opt_.threads, [&](size_t b, size_t e) {
+        for (size_t i = b; i < e; ++i) {
+          const uint32_t mask = c.ray_masks ? c.ray_masks[i] : c.ray_mask;
+          const InstanceHit h = trace_instanced_ray<Mesh, AnyHit, Stats>(v, c.rays[i], mask, Stats ? c.stats + i : nullptr);
+          if (AnyHit) {
+            c.occ[i] = h.hit.valid();
+          } else {
+            c.hits[i] = h.hit;
+            if (c.instance_ids) c.instance_ids[i] = h.instance;
+          }
+        }
+      });
+    };
+    using T = std::true_type;
+    using F = std::false_type;
+    if (c.any_hit) c.stats ? loop(T{}, T{}) : loop(T{}, F{});
+    else c.stats ? loop(F{}, T{}) : loop(F{}, F{});
+  }
+
+  TraceOptions opt_;
+  BuiltInstances built_;
+  CpuIsa isa_ = CpuIsa::Portable;
+  std::vector<WideBvhCpu> wide_;  ///< bvh meshes in the wide layout (empty: the structures' own traversal)
+};
+
+}  // namespace
+
+std::unique_ptr<Backend> make_cpu_instances_backend(BuiltInstances built, const TraceOptions& opt) {
+  return std::make_unique<CpuInstancesBackend>(std::move(built), opt);
+}
+
+}  // namespace cutrace

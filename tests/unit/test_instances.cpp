@@ -1,0 +1,399 @@
+// Two-level scenes (accel/instances.h) on the CPU backend: every structure's instanced traversal
+// against the flattened scene ray for ray (ids mapped), an identity instance against the plain
+// Tracer bit for bit, visibility masks, bad transforms, and glTF / JSON scenes that keep instances.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "cutrace/accel/structures.h"
+#include "cutrace/core/error.h"
+#include "cutrace/core/rng.h"
+#include "cutrace/scene/loaders.h"
+#include "cutrace/scene/procedural.h"
+#include "cutrace/trace/tracer.h"
+#include "oracle_rays.h"
+#include "reference.h"
+#include "test_util.h"
+
+using namespace cutrace;
+
+namespace {
+
+/// A rotation about a random axis, a scale per axis in ±[0.5, 2) (mirroring included) and a
+/// translation to `at`.
+Transform3x4 random_transform(Pcg32& rng, Vec3f at) {
+  const Vec3f axis = normalize(Vec3f(rng.next_float() - 0.5f, rng.next_float() - 0.5f, rng.next_float() - 0.5f) + Vec3f(1e-3f));
+  const double angle = 6.283185307179586 * rng.next_float();
+  const double c = std::cos(angle), s = std::sin(angle), C = 1.0 - c;
+  const double x = axis.x, y = axis.y, z = axis.z;
+  const double r[3][3] = {{c + x * x * C, x * y * C - z * s, x * z * C + y * s},
+                          {y * x * C + z * s, c + y * y * C, y * z * C - x * s},
+                          {z * x * C - y * s, z * y * C + x * s, c + z * z * C}};
+  double scale[3];
+  for (double& k : scale) k = (0.5 + 1.5 * rng.next_float()) * (rng.next_float() < 0.2f ? -1.0 : 1.0);
+  Transform3x4 t;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) t.m[i][j] = float(r[i][j] * scale[j]);
+  t.m[0][3] = at.x;
+  t.m[1][3] = at.y;
+  t.m[2][3] = at.z;
+  return t;
+}
+
+/// Three meshes (an icosphere, a torus, the knot of tests/data) placed `count` times on a jittered
+/// grid with overlaps, and a ground grid of the scene's own (traced as one more instance).
+Scene instanced_scene(size_t count, uint64_t seed, bool own_geometry = true) {
+  Scene s;
+  s.meshes.push_back(make_icosphere(Vec3f(0.f), 1.f, 2));
+  s.meshes.push_back(make_torus(Vec3f(0.2f, 0.f, 0.f), 1.f, 0.35f, 24, 12));
+  s.meshes.push_back(load_scene(test::data_path("meshes/knot.ply")));
+  Pcg32 rng(seed);
+  for (size_t i = 0; i < count; ++i) {
+    const Vec3f at(2.5f * float(i % 4) + rng.next_float(), 2.5f * float((i / 4) % 4) + rng.next_float(), 2.f * float(i / 16));
+    Instance in;
+    in.mesh = uint32_t(i % s.meshes.size());
+    in.transform = random_transform(rng, at);
+    s.instances.push_back(in);
+  }
+  if (own_geometry) {
+    s = [&] {
+      Scene ground = make_quad_grid(6, 12.f);
+      for (Vec3f& p : ground.positions) p = Vec3f(p.x + 4.f, p.z + 4.f, -1.5f);
+      ground.meshes = s.meshes;
+      ground.instances = s.instances;
+      return ground;
+    }();
+  }
+  return s;
+}
+
+/// First flattened primitive id of each instance (and of the scene's own geometry, last):
+/// Scene::flattened puts instance 0's triangles first.
+std::vector<uint32_t> first_ids(const Scene& s) {
+  std::vector<uint32_t> first;
+  uint32_t next = 0;
+  for (const Instance& in : s.instances) {
+    first.push_back(next);
+    next += s.meshes[in.mesh].num_triangles();
+  }
+  first.push_back(next);
+  return first;
+}
+
+/// The instanced answers with primitive ids mapped to the flattened scene's.
+test::Answers instanced_answers(Tracer& t, const Scene& s, const std::vector<Ray>& rays, const uint32_t* masks = nullptr) {
+  test::Answers a;
+  a.hits.assign(rays.size(), Hit{-1.f, 123u, 0.f, 0.f});
+  a.occluded.assign(rays.size(), 9);
+  std::vector<uint32_t> ids(rays.size(), 77u);
+  t.closest_hit_instances(rays.data(), rays.size(), a.hits.data(), InstanceArrays{masks, ids.data()});
+  t.any_hit_instances(rays.data(), rays.size(), a.occluded.data(), InstanceArrays{masks, nullptr});
+  const std::vector<uint32_t> first = first_ids(s);
+  for (size_t i = 0; i < rays.size(); ++i) {
+    Hit& h = a.hits[i];
+    EXPECT_EQ(h.valid(), ids[i] != kInvalidId) << "ray " << i;
+    if (h.valid()) {
+      EXPECT_LT(ids[i], first.size()) << "ray " << i;
+      if (ids[i] < first.size()) h.prim += first[ids[i]];
+    }
+  }
+  return a;
+}
+
+TraceOptions cpu(AccelKind kind) {
+  TraceOptions o;
+  o.accel = kind;
+  return o;
+}
+
+TEST(Instances, EqualTheFlattenedSceneForEveryStructure) {
+  const Scene s = instanced_scene(40, 7);
+  const Scene flat = s.flattened();
+  ASSERT_EQ(flat.num_triangles(), first_ids(s).back() + s.num_triangles());
+  const std::vector<Ray> rays = test::oracle_rays(flat, 6000, 11);
+  const test::Answers ref = test::brute_force_reference(flat, rays);
+  size_t hits = 0;
+  for (const Hit& h : ref.hits) hits += h.valid();
+  ASSERT_GT(hits, rays.size() / 4);
+  for (AccelKind kind : structure_kinds()) {
+    Tracer t(s, cpu(kind));
+    ASSERT_TRUE(t.instanced());
+    const test::Answers got = instanced_answers(t, s, rays);
+    // rounding differs (transformed rays against the mesh's own triangles, against transformed
+    // triangles there): only rays grazing a silhouette edge or vertex may change their answer
+    const test::Mismatches m = test::count_mismatches(got, ref, rays);
+    EXPECT_LE(m.closest + m.any, rays.size() / 500) << to_string(kind) << ": " << m.closest << " closest, " << m.any
+                                                    << " any-hit mismatches; " << m.first;
+  }
+}
+
+TEST(Instances, RandomRaysAgreeExactlyInTheirAnswers) {
+  // random rays through the scene (no aimed vertices or edges): every answer the same
+  const Scene s = instanced_scene(24, 3);
+  const Scene flat = s.flattened();
+  std::vector<Ray> rays(4000);
+  Pcg32 rng(5);
+  const Aabb b = flat.bounds();
+  for (Ray& r : rays) {
+    const Vec3f a = b.lo + (b.hi - b.lo) * Vec3f(rng.next_float(), rng.next_float(), rng.next_float());
+    const Vec3f c = b.lo + (b.hi - b.lo) * Vec3f(rng.next_float(), rng.next_float(), rng.next_float());
+    r = Ray{a - (c - a), 0.f, c - a, INFINITY};
+  }
+  const test::Answers ref = test::brute_force_reference(flat, rays);
+  for (AccelKind kind : {AccelKind::Bvh, AccelKind::Cwbvh, AccelKind::KdTree, AccelKind::Grid}) {
+    Tracer t(s, cpu(kind));
+    EXPECT_TRUE(test::matches(instanced_answers(t, s, rays), ref, rays)) << to_string(kind);
+  }
+}
+
+TEST(Instances, ScalarAndWideCpuTraversalsAgree) {
+  const Scene s = instanced_scene(20, 9);
+  const std::vector<Ray> rays = test::oracle_rays(s.flattened(), 3000, 2);
+  TraceOptions scalar = cpu(AccelKind::Bvh);
+  scalar.cpu_traversal = CpuTraversal::Scalar;
+  Tracer a(s, cpu(AccelKind::Bvh)), b(s, scalar);
+  const test::Answers wide = instanced_answers(a, s, rays), ref = instanced_answers(b, s, rays);
+  EXPECT_TRUE(test::matches(wide, ref, rays));
+  EXPECT_GT(a.accel_bytes(), b.accel_bytes());  // the wide layout is counted
+}
+
+TEST(Instances, IdentityInstanceEqualsThePlainTracerBitForBit) {
+  Scene mesh = load_scene(test::data_path("meshes/knot.ply"));
+  Scene s;
+  s.meshes.push_back(mesh);
+  s.instances.push_back(Instance{});
+  const std::vector<Ray> rays = test::oracle_rays(mesh, 4000, 21);
+  for (AccelKind kind : structure_kinds()) {
+    Tracer plain(mesh, cpu(kind)), inst(s, cpu(kind));
+    std::vector<Hit> a(rays.size()), b(rays.size());
+    std::vector<uint32_t> ids(rays.size());
+    plain.closest_hit(rays.data(), rays.size(), a.data());
+    inst.closest_hit_instances(rays.data(), rays.size(), b.data(), InstanceArrays{nullptr, ids.data()});
+    size_t differ = 0;
+    for (size_t i = 0; i < rays.size(); ++i) {
+      differ += a[i].prim != b[i].prim || !(a[i].t == b[i].t || (std::isinf(a[i].t) && std::isinf(b[i].t))) ||
+                a[i].u != b[i].u || a[i].v != b[i].v;
+      EXPECT_EQ(ids[i], a[i].valid() ? 0u : kInvalidId);
+    }
+    EXPECT_EQ(differ, 0u) << to_string(kind);
+  }
+}
+
+TEST(Instances, PlainQueriesAndStatisticsRunTheSameTraversal) {
+  const Scene s = instanced_scene(12, 4);
+  const std::vector<Ray> rays = test::oracle_rays(s.flattened(), 1000, 8);
+  Tracer t(s, cpu(AccelKind::Bvh));
+  std::vector<Hit> plain(rays.size()), with_ids(rays.size()), counted(rays.size());
+  std::vector<TraversalStats> stats(rays.size());
+  t.closest_hit(rays.data(), rays.size(), plain.data());
+  t.closest_hit_instances(rays.data(), rays.size(), with_ids.data(), InstanceArrays{});
+  t.closest_hit(rays.data(), rays.size(), counted.data(), stats.data());
+  uint64_t nodes = 0;
+  for (size_t i = 0; i < rays.size(); ++i) {
+    EXPECT_EQ(plain[i].prim, with_ids[i].prim);
+    EXPECT_EQ(plain[i].prim, counted[i].prim);
+    nodes += stats[i].nodes;
+  }
+  EXPECT_GT(nodes, rays.size());
+  EXPECT_GT(t.build_stats().nodes, 0u);
+  EXPECT_NE(t.build_stats().details.find("12 instances of 4 meshes"), std::string::npos) << t.build_stats().details;
+}
+
+TEST(Instances, MasksSelectTheInstancesARaySees) {
+  Scene s = instanced_scene(30, 13, /*own_geometry=*/false);
+  for (size_t i = 0; i < s.instances.size(); ++i) s.instances[i].mask = 1u << (i % 3);
+  const std::vector<Ray> rays = test::oracle_rays(s.flattened(), 3000, 17);
+  std::vector<uint32_t> masks(rays.size());
+  for (size_t i = 0; i < rays.size(); ++i) masks[i] = uint32_t(i % 8);  // 0 (sees nothing) .. 7 (everything)
+  for (AccelKind kind : {AccelKind::Bvh, AccelKind::BvhStackless, AccelKind::Cwbvh, AccelKind::HGrid}) {
+    Tracer t(s, cpu(kind));
+    const test::Answers got = instanced_answers(t, s, rays, masks.data());
+    for (uint32_t m = 0; m < 8; ++m) {
+      // the reference: the flattened scene of the instances mask m sees, ids mapped back
+      Scene seen;
+      seen.meshes = s.meshes;
+      std::vector<uint32_t> first_all = first_ids(s), back;
+      for (size_t i = 0; i < s.instances.size(); ++i)
+        if (s.instances[i].mask & m) {
+          seen.instances.push_back(s.instances[i]);
+          for (uint32_t p = 0; p < s.meshes[s.instances[i].mesh].num_triangles(); ++p) back.push_back(first_all[i] + p);
+        }
+      std::vector<Ray> subset;
+      test::Answers want, have;
+      for (size_t i = m; i < rays.size(); i += 8) {
+        subset.push_back(rays[i]);
+        have.hits.push_back(got.hits[i]);
+        have.occluded.push_back(got.occluded[i]);
+      }
+      if (seen.instances.empty()) {
+        want.hits.assign(subset.size(), miss_hit());
+        want.occluded.assign(subset.size(), 0);
+      } else {
+        want = test::brute_force_reference(seen.flattened(), subset);
+        for (Hit& h : want.hits)
+          if (h.valid()) h.prim = back[h.prim];
+      }
+      const test::Mismatches mm = test::count_mismatches(have, want, subset);
+      EXPECT_LE(mm.closest + mm.any, subset.size() / 200) << to_string(kind) << " mask " << m << ": " << mm.first;
+    }
+  }
+  TraceOptions none = cpu(AccelKind::Bvh);
+  none.ray_mask = 0;
+  Tracer blind(s, none);
+  std::vector<uint8_t> occ(rays.size(), 9);
+  blind.any_hit(rays.data(), rays.size(), occ.data());
+  for (uint8_t o : occ) ASSERT_EQ(o, 0);
+}
+
+/// Runs `f`, expecting a cutrace::Error whose message holds every one of `parts`.
+template <class F>
+void expect_error(F&& f, std::initializer_list<const char*> parts) {
+  try {
+    f();
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    for (const char* p : parts) EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
+  }
+}
+
+TEST(Instances, BadTransformsAndOptionsAreClearErrors) {
+  Scene s = instanced_scene(3, 1, false);
+  Scene nan = s;
+  nan.instances[1].transform.m[2][1] = NAN;
+  expect_error([&] { Tracer t(nan, cpu(AccelKind::Bvh)); }, {"instance 1", "not finite"});
+  Scene singular = s;
+  for (int c = 0; c < 4; ++c) singular.instances[2].transform.m[1][c] = 2.f * singular.instances[2].transform.m[0][c];
+  expect_error([&] { Tracer t(singular, cpu(AccelKind::Bvh)); }, {"instance 2", "not invertible"});
+  Scene flat_z = s;
+  for (int c = 0; c < 3; ++c) flat_z.instances[0].transform.m[2][c] = 0.f;
+  expect_error([&] { flat_z.flattened(); }, {"instance 0", "not invertible"});
+  Scene missing = s;
+  missing.instances[0].mesh = 9;
+  expect_error([&] { Tracer t(missing, cpu(AccelKind::Bvh)); }, {"instance 0", "mesh 9 does not exist"});
+  Scene spheres = s;
+  spheres.meshes[0].spheres.push_back(Sphere{Vec3f(0.f), 1.f});
+  expect_error([&] { Tracer t(spheres, cpu(AccelKind::Bvh)); }, {"triangles only"});
+  TraceOptions persistent = cpu(AccelKind::Bvh);
+  persistent.kernel = TraceKernel::Persistent;
+  expect_error([&] { Tracer t(s, persistent); }, {"megakernel"});
+  TraceOptions on_gpu = cpu(AccelKind::KdTree);
+  on_gpu.device = DeviceKind::Cuda;
+  expect_error([&] { Tracer t(s, on_gpu); }, {"instanced scenes on cuda take --accel bvh, bvh-stackless, cwbvh", "kdtree"});
+  Tracer t(s, cpu(AccelKind::Bvh));
+  std::vector<Ray> rays = test::oracle_rays(s.flattened(), 10, 1);
+  std::vector<uint32_t> counts(rays.size());
+  expect_error([&] { t.count_hits(rays.data(), rays.size(), counts.data()); }, {"instanced scenes", "flattened"});
+  Tracer plain(s.meshes[0], cpu(AccelKind::Bvh));
+  std::vector<Hit> hits(rays.size());
+  expect_error([&] { plain.closest_hit_instances(rays.data(), rays.size(), hits.data(), InstanceArrays{}); }, {"no instances"});
+}
+
+/// A glTF of two meshes: mesh 0 (a triangle) used by three nodes, one of them a child with its
+/// parent's transform composed, mesh 1 (a quad) by one node.
+std::string repeated_mesh_gltf() {
+  // buffer: 4 vertices (float3) then 6 indices (uint16) + 4 bytes padding
+  std::vector<float> v = {0, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1, 0};
+  std::vector<uint16_t> idx = {0, 1, 2, 2, 1, 3};
+  std::string bytes(reinterpret_cast<const char*>(v.data()), v.size() * 4);
+  bytes.append(reinterpret_cast<const char*>(idx.data()), idx.size() * 2);
+  static const char* kB64 = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string b64;
+  for (size_t i = 0; i < bytes.size(); i += 3) {
+    uint32_t w = uint32_t(uint8_t(bytes[i])) << 16;
+    if (i + 1 < bytes.size()) w |= uint32_t(uint8_t(bytes[i + 1])) << 8;
+    if (i + 2 < bytes.size()) w |= uint32_t(uint8_t(bytes[i + 2]));
+    b64 += kB64[(w >> 18) & 63];
+    b64 += kB64[(w >> 12) & 63];
+    b64 += i + 1 < bytes.size() ? kB64[(w >> 6) & 63] : '=';
+    b64 += i + 2 < bytes.size() ? kB64[w & 63] : '=';
+  }
+  return R"({"asset": {"version": "2.0"}, "scene": 0,
+  "scenes": [{"nodes": [0, 1, 3]}],
+  "nodes": [{"mesh": 0, "translation": [0, 0, -2]},
+            {"mesh": 0, "translation": [3, 0, -2], "scale": [2, 2, 2], "children": [2]},
+            {"mesh": 0, "translation": [0, 1, 0], "rotation": [0, 0, 0.7071068, 0.7071068]},
+            {"mesh": 1, "translation": [-3, 0, -2]}],
+  "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]},
+             {"primitives": [{"attributes": {"POSITION": 0}, "indices": 2}]}],
+  "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]},
+                {"bufferView": 1, "componentType": 5123, "count": 3, "type": "SCALAR"},
+                {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"}],
+  "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48}, {"buffer": 0, "byteOffset": 48, "byteLength": 12}],
+  "buffers": [{"byteLength": 60, "uri": "data:application/octet-stream;base64,)" +
+         b64 + R"("}]})";
+}
+
+TEST(Instances, GltfNodesSharingAMeshLoadAsInstances) {
+  const std::string text = repeated_mesh_gltf();
+  const Scene flat = load_gltf_from_memory(text, "repeat.gltf", ".");
+  LoadOptions keep;
+  keep.keep_instances = true;
+  const Scene inst = load_gltf_from_memory(text, "repeat.gltf", ".", keep);
+  EXPECT_FALSE(flat.has_instances());
+  EXPECT_EQ(flat.num_triangles(), 5u);  // three triangles and a quad
+  ASSERT_EQ(inst.meshes.size(), 1u);    // the shared triangle, stored once
+  EXPECT_EQ(inst.meshes[0].num_triangles(), 1u);
+  EXPECT_EQ(inst.instances.size(), 3u);
+  EXPECT_EQ(inst.num_triangles(), 2u);  // the quad, used once, stays in the scene's own mesh
+  const Scene again = inst.flattened();
+  ASSERT_EQ(again.num_triangles(), 5u);
+  // the same triangles as the flattened load (in another order: instances first)
+  std::vector<Ray> rays;
+  Pcg32 rng(3);
+  for (int i = 0; i < 2000; ++i)
+    rays.push_back(Ray{Vec3f(-4.f + 10.f * rng.next_float(), -1.f + 5.f * rng.next_float(), 3.f), 0.f, Vec3f(0.f, 0.f, -1.f), INFINITY});
+  Tracer a(flat, cpu(AccelKind::Bvh)), b(inst, cpu(AccelKind::Bvh));
+  std::vector<uint8_t> oa(rays.size()), ob(rays.size());
+  a.any_hit(rays.data(), rays.size(), oa.data());
+  b.any_hit_instances(rays.data(), rays.size(), ob.data(), InstanceArrays{});
+  size_t differ = 0, hit = 0;
+  for (size_t i = 0; i < rays.size(); ++i) {
+    differ += oa[i] != ob[i];
+    hit += oa[i];
+  }
+  EXPECT_GT(hit, 100u);
+  EXPECT_LE(differ, 2u);  // rays through an edge may round to either side
+  EXPECT_EQ(b.build_stats().details.find("two levels: 4 instances of 2 meshes"), 0u) << b.build_stats().details;
+}
+
+TEST(Instances, JsonMeshInstances) {
+  const std::string dir = ::testing::TempDir() + "instances_json/";
+  std::string cmd = "mkdir -p " + dir;
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  const std::string mesh = test::data_path("meshes/knot.ply");
+  const std::string path = dir + "scene.json";
+  std::ofstream(path) << R"({"meshes": [{"path": ")" << mesh << R"(", "instances": [
+      {"transform": {"translate": [0, 0, 0]}},
+      {"transform": {"translate": [3, 0, 0], "rotate": [30, 0, 1, 0], "scale": [1, 2, 1]}, "mask": 2},
+      {"matrix": [1, 0, 0, 0, 0, 1, 0, 4, 0, 0, 1, 0, 0, 0, 0, 1]}]}],
+    "spheres": [{"center": [0, -3, 0], "radius": 0.5}]})";
+  LoadOptions keep;
+  keep.keep_instances = true;
+  const Scene inst = load_scene(path, keep);
+  const uint32_t knot = load_scene(mesh).num_triangles();
+  ASSERT_EQ(inst.meshes.size(), 1u);
+  ASSERT_EQ(inst.instances.size(), 3u);
+  EXPECT_EQ(inst.instances[1].mask, 2u);
+  EXPECT_EQ(inst.num_spheres(), 1u);
+  std::ofstream(dir + "masked.json") << R"({"meshes": [{"path": ")" << mesh << R"(", "instances": [{"mask": 2}]}]})";
+  expect_error([&] { load_scene(dir + "masked.json"); }, {"masked.json", "meshes[0].instances[0].mask", "kept"});
+  // without masks, the flattened load holds the same triangles as flattening the kept instances
+  std::ofstream(dir + "plain.json") << R"({"meshes": [{"path": ")" << mesh << R"(", "instances": [
+      {}, {"transform": {"translate": [3, 0, 0], "scale": [1, 2, 1]}}]}]})";
+  const Scene flat = load_scene(dir + "plain.json");
+  EXPECT_EQ(flat.num_triangles(), 2 * knot);
+  const Scene kept = load_scene(dir + "plain.json", keep).flattened();
+  ASSERT_EQ(kept.positions.size(), flat.positions.size());
+  for (size_t i = 0; i < flat.positions.size(); ++i) ASSERT_EQ(kept.positions[i].x, flat.positions[i].x) << i;
+  std::ofstream(dir + "singular.json") << R"({"meshes": [{"path": ")" << mesh
+                                       << R"(", "instances": [{"transform": {"scale": [1, 0, 1]}}]}]})";
+  expect_error([&] { load_scene(dir + "singular.json", keep); }, {"singular.json", "instances[0]", "not invertible"});
+  std::ofstream(dir + "both.json") << R"({"meshes": [{"path": ")" << mesh
+                                   << R"(", "transform": {"scale": [2, 2, 2]}, "instances": [{}]}]})";
+  expect_error([&] { load_scene(dir + "both.json", keep); }, {"both.json", "per instance"});
+}
+
+}  // namespace
