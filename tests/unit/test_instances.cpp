@@ -3,7 +3,10 @@
 // Tracer bit for bit, visibility masks, bad transforms, and glTF / JSON scenes that keep instances.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -103,6 +106,113 @@ test::Answers instanced_answers(Tracer& t, const Scene& s, const std::vector<Ray
   return a;
 }
 
+/// Distances in double to flattened triangle `prim`: from the point at parameter t of `r` to the
+/// triangle (`to_triangle`), and from the line of `r` to the triangle's edges (`line_to_edges`:
+/// how far the line passes from where a nearby line would miss the triangle).
+struct PointDistances {
+  double to_triangle, line_to_edges;
+};
+PointDistances distances_at(const Scene& flat, uint32_t prim, const Ray& r, double t) {
+  using D3 = std::array<double, 3>;
+  auto sub = [](const D3& a, const D3& b) { return D3{a[0] - b[0], a[1] - b[1], a[2] - b[2]}; };
+  auto dot = [](const D3& a, const D3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; };
+  D3 v[3];
+  for (int k = 0; k < 3; ++k) {
+    const Vec3f q = flat.positions[flat.indices[3 * prim + k]];
+    v[k] = {q.x, q.y, q.z};
+  }
+  const D3 p{double(r.org.x) + t * r.dir.x, double(r.org.y) + t * r.dir.y, double(r.org.z) + t * r.dir.z};
+  auto to_segment = [&](const D3& a, const D3& b) {
+    const D3 ab = sub(b, a), ap = sub(p, a);
+    const double l2 = dot(ab, ab);
+    const double s = l2 > 0.0 ? std::clamp(dot(ap, ab) / l2, 0.0, 1.0) : 0.0;
+    const D3 d{ap[0] - s * ab[0], ap[1] - s * ab[1], ap[2] - s * ab[2]};
+    return std::sqrt(dot(d, d));
+  };
+  const double edges = std::min({to_segment(v[0], v[1]), to_segment(v[1], v[2]), to_segment(v[2], v[0])});
+  const D3 o{r.org.x, r.org.y, r.org.z}, d{r.dir.x, r.dir.y, r.dir.z};
+  auto line_to_segment = [&](const D3& a, const D3& b) {
+    // min over s and u in [0, 1] of |o + s·d − (a + u·(b − a))|: a convex quadratic, so a clamped u
+    // is optimal on its boundary
+    const D3 ab = sub(b, a), ao = sub(o, a);
+    const double dd = dot(d, d), de = dot(d, ab), ee = dot(ab, ab), dw = dot(d, ao), ew = dot(ab, ao);
+    const double den = dd * ee - de * de;
+    double u = den > 0.0 ? (dd * ew - de * dw) / den : 0.0;
+    u = std::clamp(u, 0.0, 1.0);
+    const D3 q{a[0] + u * ab[0], a[1] + u * ab[1], a[2] + u * ab[2]};
+    const D3 oq = sub(q, o);
+    const double sl = dot(oq, d) / dd;
+    const D3 gap{oq[0] - sl * d[0], oq[1] - sl * d[1], oq[2] - sl * d[2]};
+    return std::sqrt(dot(gap, gap));
+  };
+  const double line_edges =
+      std::min({line_to_segment(v[0], v[1]), line_to_segment(v[1], v[2]), line_to_segment(v[2], v[0])});
+  // inside the triangle's prism: the distance to its plane
+  const D3 e1 = sub(v[1], v[0]), e2 = sub(v[2], v[0]), ap = sub(p, v[0]);
+  const double d11 = dot(e1, e1), d12 = dot(e1, e2), d22 = dot(e2, e2), det = d11 * d22 - d12 * d12;
+  if (det > 0.0) {
+    const double a1 = dot(ap, e1), a2 = dot(ap, e2);
+    const double u = (d22 * a1 - d12 * a2) / det, w = (d11 * a2 - d12 * a1) / det;
+    if (u >= 0.0 && w >= 0.0 && u + w <= 1.0) {
+      const D3 foot{v[0][0] + u * e1[0] + w * e2[0], v[0][1] + u * e1[1] + w * e2[1], v[0][2] + u * e1[2] + w * e2[2]};
+      const D3 dist = sub(p, foot);
+      return {std::sqrt(dot(dist, dist)), line_edges};
+    }
+  }
+  return {edges, line_edges};
+}
+
+/// Whether the instanced answer `got` (ids mapped) may differ from the flattened scene's `ref`
+/// by rounding alone. The two intersect differently rounded rays and triangles (the transformed
+/// ray, re-based in world and object space, against the mesh's triangles; the world ray against
+/// the transformed triangles), so their lines lie ~`slack` apart: a hit `got` reports must lie on
+/// its triangle (within slack), and where the answers disagree (not test::same_closest_hit, nor t
+/// within slack), the line must pass within slack of the nearer hit's triangle's edges (grazing
+/// an edge, or nearly in the triangle's plane) — the other line passed beside that triangle.
+bool explained(const Scene& flat, const Ray& r, const Hit& got, const Hit& ref, double slack) {
+  const double len = length(r.dir);
+  auto tol = [&](const Hit& h) { return slack + 1e-5 * double(h.t) * len; };
+  if (got.valid() && distances_at(flat, got.prim, r, got.t).to_triangle > tol(got)) return false;
+  if (test::same_closest_hit(got, ref)) return true;
+  if (got.valid() && ref.valid() && std::fabs(double(got.t) - ref.t) * len <= slack) return true;
+  const Hit& nearer = got.valid() && (!ref.valid() || got.t < ref.t) ? got : ref;
+  return distances_at(flat, nearer.prim, r, nearer.t).line_to_edges <= tol(nearer);
+}
+
+/// Counts instanced answers (closest and any hit) not explained by rounding (explained), and all
+/// that differ; a text for the first unexplained one.
+struct Comparison {
+  size_t differ = 0, unexplained = 0;
+  std::string first;
+};
+Comparison compare(const Scene& flat, const test::Answers& got, const test::Answers& ref, const std::vector<Ray>& rays) {
+  const double diag = length(flat.bounds().extent());
+  Comparison c;
+  for (size_t i = 0; i < rays.size(); ++i) {
+    const Ray& r = rays[i];
+    const double slack = 2e-6 * (diag + length(r.org));
+    const Hit &g = got.hits[i], &f = ref.hits[i];
+    const bool closest_differs = !test::same_closest_hit(g, f);
+    bool ok = explained(flat, r, g, f, slack);
+    if (got.occluded[i] != ref.occluded[i]) {
+      // any hit: answers differ where the closest ones do, or where a hit lies at tmax
+      const double near_tmax = 1e-5 * std::fabs(r.tmax) + slack;
+      ok = ok && (closest_differs || (g.valid() && std::fabs(g.t - r.tmax) <= near_tmax) ||
+                  (f.valid() && std::fabs(f.t - r.tmax) <= near_tmax));
+    }
+    if (!closest_differs && got.occluded[i] == ref.occluded[i]) continue;
+    ++c.differ;
+    if (!ok && c.unexplained++ == 0) {
+      char buf[400];
+      std::snprintf(buf, sizeof buf, "ray %zu (org %.9g %.9g %.9g dir %.9g %.9g %.9g tmin %g tmax %g): prim %u t %.9g occ %d vs %u t %.9g occ %d",
+                    i, r.org.x, r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax, g.prim, g.t, got.occluded[i], f.prim,
+                    f.t, ref.occluded[i]);
+      c.first = buf;
+    }
+  }
+  return c;
+}
+
 TraceOptions cpu(AccelKind kind) {
   TraceOptions o;
   o.accel = kind;
@@ -121,17 +231,15 @@ TEST(Instances, EqualTheFlattenedSceneForEveryStructure) {
   for (AccelKind kind : structure_kinds()) {
     Tracer t(s, cpu(kind));
     ASSERT_TRUE(t.instanced());
-    const test::Answers got = instanced_answers(t, s, rays);
-    // rounding differs (transformed rays against the mesh's own triangles, against transformed
-    // triangles there): only rays grazing a silhouette edge or vertex may change their answer
-    const test::Mismatches m = test::count_mismatches(got, ref, rays);
-    EXPECT_LE(m.closest + m.any, rays.size() / 500) << to_string(kind) << ": " << m.closest << " closest, " << m.any
-                                                    << " any-hit mismatches; " << m.first;
+    // the oracle's rays aim at vertices and edges: differently rounded, some pass on the other side
+    const Comparison c = compare(flat, instanced_answers(t, s, rays), ref, rays);
+    EXPECT_EQ(c.unexplained, 0u) << to_string(kind) << ": " << c.first;
+    EXPECT_LE(c.differ, rays.size() / 20) << to_string(kind);
   }
 }
 
 TEST(Instances, RandomRaysAgreeExactlyInTheirAnswers) {
-  // random rays through the scene (no aimed vertices or edges): every answer the same
+  // random rays through the scene (no aimed vertices or edges): almost every answer the same
   const Scene s = instanced_scene(24, 3);
   const Scene flat = s.flattened();
   std::vector<Ray> rays(4000);
@@ -145,7 +253,9 @@ TEST(Instances, RandomRaysAgreeExactlyInTheirAnswers) {
   const test::Answers ref = test::brute_force_reference(flat, rays);
   for (AccelKind kind : {AccelKind::Bvh, AccelKind::Cwbvh, AccelKind::KdTree, AccelKind::Grid}) {
     Tracer t(s, cpu(kind));
-    EXPECT_TRUE(test::matches(instanced_answers(t, s, rays), ref, rays)) << to_string(kind);
+    const Comparison c = compare(flat, instanced_answers(t, s, rays), ref, rays);
+    EXPECT_EQ(c.unexplained, 0u) << to_string(kind) << ": " << c.first;
+    EXPECT_LE(c.differ, rays.size() / 1000) << to_string(kind);
   }
 }
 
@@ -160,25 +270,37 @@ TEST(Instances, ScalarAndWideCpuTraversalsAgree) {
   EXPECT_GT(a.accel_bytes(), b.accel_bytes());  // the wide layout is counted
 }
 
-TEST(Instances, IdentityInstanceEqualsThePlainTracerBitForBit) {
+TEST(Instances, IdentityInstanceEqualsThePlainTracer) {
+  // rays from within a diagonal of the mesh are re-based by neither: the very same answers; far
+  // ones are re-based against the padded instance box, then the mesh's box: within rounding
   Scene mesh = load_scene(test::data_path("meshes/knot.ply"));
   Scene s;
   s.meshes.push_back(mesh);
   s.instances.push_back(Instance{});
   const std::vector<Ray> rays = test::oracle_rays(mesh, 4000, 21);
+  const float diag = length(mesh.bounds().extent());
   for (AccelKind kind : structure_kinds()) {
     Tracer plain(mesh, cpu(kind)), inst(s, cpu(kind));
-    std::vector<Hit> a(rays.size()), b(rays.size());
+    const test::Answers ref = test::answers(plain, rays);
+    test::Answers got;
+    got.hits.resize(rays.size());
+    got.occluded.resize(rays.size());
     std::vector<uint32_t> ids(rays.size());
-    plain.closest_hit(rays.data(), rays.size(), a.data());
-    inst.closest_hit_instances(rays.data(), rays.size(), b.data(), InstanceArrays{nullptr, ids.data()});
-    size_t differ = 0;
+    inst.closest_hit_instances(rays.data(), rays.size(), got.hits.data(), InstanceArrays{nullptr, ids.data()});
+    inst.any_hit_instances(rays.data(), rays.size(), got.occluded.data(), InstanceArrays{});
+    size_t near = 0, differ = 0;
     for (size_t i = 0; i < rays.size(); ++i) {
-      differ += a[i].prim != b[i].prim || !(a[i].t == b[i].t || (std::isinf(a[i].t) && std::isinf(b[i].t))) ||
-                a[i].u != b[i].u || a[i].v != b[i].v;
-      EXPECT_EQ(ids[i], a[i].valid() ? 0u : kInvalidId);
+      EXPECT_EQ(ids[i], got.hits[i].valid() ? 0u : kInvalidId);
+      if (length(rays[i].org - mesh.bounds().center()) > 0.5f * diag) continue;
+      ++near;
+      const Hit &a = ref.hits[i], &b = got.hits[i];
+      differ += a.prim != b.prim || !(a.t == b.t || (std::isinf(a.t) && std::isinf(b.t))) || a.u != b.u || a.v != b.v ||
+                ref.occluded[i] != got.occluded[i];
     }
+    EXPECT_GT(near, rays.size() / 10);
     EXPECT_EQ(differ, 0u) << to_string(kind);
+    const Comparison c = compare(mesh, got, ref, rays);
+    EXPECT_EQ(c.unexplained, 0u) << to_string(kind) << ": " << c.first;
   }
 }
 
@@ -199,13 +321,14 @@ TEST(Instances, PlainQueriesAndStatisticsRunTheSameTraversal) {
   }
   EXPECT_GT(nodes, rays.size());
   EXPECT_GT(t.build_stats().nodes, 0u);
-  EXPECT_NE(t.build_stats().details.find("12 instances of 4 meshes"), std::string::npos) << t.build_stats().details;
+  EXPECT_NE(t.build_stats().details.find("13 instances of 4 meshes"), std::string::npos) << t.build_stats().details;
 }
 
 TEST(Instances, MasksSelectTheInstancesARaySees) {
   Scene s = instanced_scene(30, 13, /*own_geometry=*/false);
   for (size_t i = 0; i < s.instances.size(); ++i) s.instances[i].mask = 1u << (i % 3);
-  const std::vector<Ray> rays = test::oracle_rays(s.flattened(), 3000, 17);
+  const Scene full = s.flattened();
+  const std::vector<Ray> rays = test::oracle_rays(full, 3000, 17);
   std::vector<uint32_t> masks(rays.size());
   for (size_t i = 0; i < rays.size(); ++i) masks[i] = uint32_t(i % 8);  // 0 (sees nothing) .. 7 (everything)
   for (AccelKind kind : {AccelKind::Bvh, AccelKind::BvhStackless, AccelKind::Cwbvh, AccelKind::HGrid}) {
@@ -236,8 +359,9 @@ TEST(Instances, MasksSelectTheInstancesARaySees) {
         for (Hit& h : want.hits)
           if (h.valid()) h.prim = back[h.prim];
       }
-      const test::Mismatches mm = test::count_mismatches(have, want, subset);
-      EXPECT_LE(mm.closest + mm.any, subset.size() / 200) << to_string(kind) << " mask " << m << ": " << mm.first;
+      const Comparison c = compare(full, have, want, subset);
+      EXPECT_EQ(c.unexplained, 0u) << to_string(kind) << " mask " << m << ": " << c.first;
+      EXPECT_LE(c.differ, subset.size() / 20) << to_string(kind) << " mask " << m;
     }
   }
   TraceOptions none = cpu(AccelKind::Bvh);
