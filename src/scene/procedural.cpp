@@ -256,7 +256,7 @@ Scene make_instance_grid(const Scene& mesh, uint32_t count, uint64_t seed) {
                             {y * x * k + z * si, co + y * y * k, y * z * k - x * si},
                             {z * x * k - y * si, z * y * k + x * si, co + z * z * k}};
     const double scale = 1.0 + 0.2 * unit();
-    const double at[3] = {1.25 * diag * double(i % side), 1.25 * diag * double(i / side), 0.25 * diag * unit()};
+    const double at[3] = {0.6 * diag * double(i % side), 0.6 * diag * double(i / side), 0.25 * diag * unit()};
     // about the mesh's centre: p ↦ at + s·R·(p − c)
     Instance in;
     for (int row = 0; row < 3; ++row) {

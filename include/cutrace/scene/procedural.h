@@ -23,7 +23,7 @@ Scene make_torus(Vec3f center, float major_radius, float minor_radius, uint32_t 
 /// n×n grid of quads (2 triangles each) in the z = 0 plane spanning [0, size]², vertices shared.
 Scene make_quad_grid(uint32_t n, float size);
 /// A two-level scene of `count` instances of `mesh`'s triangles (its own materials kept): a square
-/// grid in the x–y plane, ⌈√count⌉ cells a side, 1.25 × the mesh's box diagonal apart, each
+/// grid in the x–y plane, ⌈√count⌉ cells a side, 0.6 × the mesh's box diagonal apart (neighbours may overlap), each
 /// instance turned about a random axis, scaled by 0.8 .. 1.2 and moved by up to ±0.25 diagonal in
 /// z (seeded; `cutrace bench --instances`). Throws Error for a mesh without triangles or spheres.
 Scene make_instance_grid(const Scene& mesh, uint32_t count, uint64_t seed = 1);
