@@ -386,6 +386,7 @@ ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera
 }
 
 Image render(const Scene& scene, const RenderOptions& opt, RenderStats* stats_out) {
+  if (scene.has_instances()) return render(scene.flattened(), opt, stats_out);  // docs/instancing.md
   RenderStats stats;
   const auto t0 = Clock::now();
   Camera cam;

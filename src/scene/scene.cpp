@@ -17,9 +17,11 @@ Aabb Scene::bounds() const {
     b.extend(s.center - Vec3f(s.radius));
     b.extend(s.center + Vec3f(s.radius));
   }
+  std::vector<Aabb> mesh_bounds;
+  for (const Scene& m : meshes) mesh_bounds.push_back(m.bounds());
   for (const Instance& in : instances) {  // the corners of each mesh's box, placed
     if (in.mesh >= meshes.size()) continue;
-    const Aabb m = meshes[in.mesh].bounds();
+    const Aabb& m = mesh_bounds[in.mesh];
     if (m.empty()) continue;
     for (int corner = 0; corner < 8; ++corner)
       b.extend(in.transform.point(Vec3f(corner & 1 ? m.hi.x : m.lo.x, corner & 2 ? m.hi.y : m.lo.y, corner & 4 ? m.hi.z : m.lo.z)));

@@ -13,6 +13,8 @@
 namespace cutrace {
 
 PointQueries::PointQueries(const Scene& scene, const TraceOptions& opt) {
+  if (scene.has_instances())
+    throw Error("the point queries take flat scenes, not instances: pass Scene::flattened() (docs/instancing.md)");
   if (opt.device == DeviceKind::Cuda) {
     std::string why;
     if (!cuda_available(&why)) throw Error("CUDA device requested but none is usable: " + why);

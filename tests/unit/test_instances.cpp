@@ -7,15 +7,19 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <string>
 #include <vector>
 
 #include "cutrace/accel/structures.h"
 #include "cutrace/core/error.h"
+#include "cutrace/core/file_io.h"
 #include "cutrace/core/rng.h"
 #include "cutrace/scene/loaders.h"
 #include "cutrace/scene/procedural.h"
+#include "cutrace/trace/point_queries.h"
+#include "cutrace/trace/ray_io.h"
 #include "cutrace/trace/tracer.h"
 #include "oracle_rays.h"
 #include "reference.h"
@@ -410,6 +414,7 @@ TEST(Instances, BadTransformsAndOptionsAreClearErrors) {
   std::vector<Ray> rays = test::oracle_rays(s.flattened(), 10, 1);
   std::vector<uint32_t> counts(rays.size());
   expect_error([&] { t.count_hits(rays.data(), rays.size(), counts.data()); }, {"instanced scenes", "flattened"});
+  expect_error([&] { PointQueries pq(s, cpu(AccelKind::Bvh)); }, {"flat scenes"});
   Tracer plain(s.meshes[0], cpu(AccelKind::Bvh));
   std::vector<Hit> hits(rays.size());
   expect_error([&] { plain.closest_hit_instances(rays.data(), rays.size(), hits.data(), InstanceArrays{}); }, {"no instances"});
@@ -518,6 +523,46 @@ TEST(Instances, JsonMeshInstances) {
   std::ofstream(dir + "both.json") << R"({"meshes": [{"path": ")" << mesh
                                    << R"(", "transform": {"scale": [2, 2, 2]}, "instances": [{}]}]})";
   expect_error([&] { load_scene(dir + "both.json", keep); }, {"both.json", "per instance"});
+}
+
+TEST(Instances, TraceCommandWritesInstanceIds) {
+  const std::string dir = ::testing::TempDir() + "instances_cli/";
+  ASSERT_EQ(std::system(("mkdir -p " + dir).c_str()), 0);
+  const std::string mesh = test::data_path("meshes/knot.ply");
+  std::ofstream(dir + "s.json") << R"({"meshes": [{"path": ")" << mesh << R"(", "instances": [
+      {}, {"transform": {"translate": [0, 0, -4]}, "mask": 2}]}]})";
+  std::vector<Ray> rays;
+  for (int i = 0; i < 64; ++i) rays.push_back(Ray{Vec3f(-1.f + i / 32.f, 0.05f, 6.f), 0.f, Vec3f(0.f, 0.f, -1.f), INFINITY});
+  write_rays(dir + "r.rays", rays.data(), rays.size());
+  const std::string cli = std::string(CUTRACE_CLI_PATH) + " trace " + dir + "s.json -q --device cpu --keep-instances --rays " +
+                          dir + "r.rays -o " + dir + "h.hits --instance-ids " + dir + "i.u32";
+  ASSERT_EQ(std::system(cli.c_str()), 0);
+  LoadOptions keep;
+  keep.keep_instances = true;
+  Tracer t(load_scene(dir + "s.json", keep), cpu(AccelKind::Bvh));
+  std::vector<Hit> want(rays.size());
+  std::vector<uint32_t> ids(rays.size());
+  t.closest_hit_instances(rays.data(), rays.size(), want.data(), InstanceArrays{nullptr, ids.data()});
+  const std::vector<Hit> got = read_hits(dir + "h.hits");
+  const std::string raw = read_file_string(dir + "i.u32");
+  ASSERT_EQ(got.size(), rays.size());
+  ASSERT_EQ(raw.size(), 4 * rays.size());
+  size_t hits = 0;
+  for (size_t i = 0; i < rays.size(); ++i) {
+    uint32_t id;
+    std::memcpy(&id, raw.data() + 4 * i, 4);
+    EXPECT_EQ(id, ids[i]);
+    EXPECT_EQ(got[i].prim, want[i].prim);
+    hits += id == 0;
+  }
+  EXPECT_GT(hits, 0u);
+  // mask 1 sees instance 0 only: no hit may come from instance 1
+  ASSERT_EQ(std::system((cli + " --ray-mask 1").c_str()), 0);
+  const std::string masked = read_file_string(dir + "i.u32");
+  for (size_t i = 0; i < rays.size(); ++i) EXPECT_NE(masked[4 * i], 1) << i;
+  EXPECT_NE(std::system((std::string(CUTRACE_CLI_PATH) + " trace " + dir + "s.json -q --rays " + dir + "r.rays -o " + dir +
+                         "h.hits --instance-ids " + dir + "i.u32 2>/dev/null").c_str()),
+            0);  // --instance-ids without --keep-instances
 }
 
 }  // namespace

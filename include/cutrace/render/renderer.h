@@ -65,7 +65,8 @@ const char* to_string(Integrator i);
 /// intensity, features the integrator lacks); render() calls it first.
 void check_render_options(const RenderOptions& opt);
 
-/// Renders `scene`; throws cutrace::Error on bad options or device trouble (never falls back).
+/// Renders `scene` (one with instances flattened first: Scene::flattened, docs/instancing.md); throws
+/// cutrace::Error on bad options or device trouble (never falls back).
 Image render(const Scene& scene, const RenderOptions& opt, RenderStats* stats = nullptr);
 
 }  // namespace cutrace
