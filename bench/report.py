@@ -616,7 +616,8 @@ def instances_section(instanced, recs):
     for r in instanced:
         alone = [x for x in recs if x.get("query", "rays") == "rays" and x.get("scene") == r.get("scene") and
                  x.get("accel") == r.get("accel") and x.get("card") == r.get("card") and x.get("commit") == r.get("commit")
-                 and x.get("ray_kind") == "primary" and x.get("mrays_per_s")]
+                 and x.get("ray_kind") == "primary" and x.get("width") == r.get("width") and x.get("height") == r.get("height")
+                 and x.get("mrays_per_s")]
         a = alone[0] if alone else None
         rate, arate = r.get("mrays_per_s"), a.get("mrays_per_s") if a else None
         ratio = f"{rate / arate:.2f}" if rate and arate else "—"

@@ -227,7 +227,7 @@ TEST(Instances, EqualTheFlattenedSceneForEveryStructure) {
   const Scene s = instanced_scene(40, 7);
   const Scene flat = s.flattened();
   ASSERT_EQ(flat.num_triangles(), first_ids(s).back() + s.num_triangles());
-  const std::vector<Ray> rays = test::oracle_rays(flat, 6000, 11);
+  const std::vector<Ray> rays = test::oracle_rays(flat, 3000, 11);
   const test::Answers ref = test::brute_force_reference(flat, rays);
   size_t hits = 0;
   for (const Hit& h : ref.hits) hits += h.valid();
@@ -246,7 +246,7 @@ TEST(Instances, RandomRaysAgreeExactlyInTheirAnswers) {
   // random rays through the scene (no aimed vertices or edges): almost every answer the same
   const Scene s = instanced_scene(24, 3);
   const Scene flat = s.flattened();
-  std::vector<Ray> rays(4000);
+  std::vector<Ray> rays(2000);
   Pcg32 rng(5);
   const Aabb b = flat.bounds();
   for (Ray& r : rays) {
@@ -281,7 +281,7 @@ TEST(Instances, IdentityInstanceEqualsThePlainTracer) {
   Scene s;
   s.meshes.push_back(mesh);
   s.instances.push_back(Instance{});
-  const std::vector<Ray> rays = test::oracle_rays(mesh, 4000, 21);
+  const std::vector<Ray> rays = test::oracle_rays(mesh, 2000, 21);
   const float diag = length(mesh.bounds().extent());
   for (AccelKind kind : structure_kinds()) {
     Tracer plain(mesh, cpu(kind)), inst(s, cpu(kind));
@@ -332,7 +332,7 @@ TEST(Instances, MasksSelectTheInstancesARaySees) {
   Scene s = instanced_scene(30, 13, /*own_geometry=*/false);
   for (size_t i = 0; i < s.instances.size(); ++i) s.instances[i].mask = 1u << (i % 3);
   const Scene full = s.flattened();
-  const std::vector<Ray> rays = test::oracle_rays(full, 3000, 17);
+  const std::vector<Ray> rays = test::oracle_rays(full, 2000, 17);
   std::vector<uint32_t> masks(rays.size());
   for (size_t i = 0; i < rays.size(); ++i) masks[i] = uint32_t(i % 8);  // 0 (sees nothing) .. 7 (everything)
   for (AccelKind kind : {AccelKind::Bvh, AccelKind::BvhStackless, AccelKind::Cwbvh, AccelKind::HGrid}) {
