@@ -151,10 +151,10 @@ int run_trace(const TraceCommand& c) {
     ms.push_back(tracer.last_timing().trace_ms);
   }
   if (q == Query::Closest) write_hits(c.out, hits.data(), n);
-  if (!instance.empty()) write_counts(c.instance_ids, instance.data(), n);
   else if (q == Query::Any) write_occlusion(c.out, occ.data(), n);
   else if (q == Query::Count) write_counts(c.out, counts.data(), n);
   else write_listed_hits(c.out, listed.data(), listed.size());
+  if (!instance.empty()) write_counts(c.instance_ids, instance.data(), n);
   uint64_t nhit = 0;  // rays that hit (closest, any), or hits (count, list)
   double sum_t = 0.0;
   for (size_t i = 0; i < n; ++i) {
