@@ -13,6 +13,8 @@
 namespace cutrace {
 
 PointQueries::PointQueries(const Scene& scene, const TraceOptions& opt) {
+  if (scene.has_instances())
+    throw Error("the point queries take flat scenes, not instances: pass Scene::flattened() (docs/instancing.md)");
   check_device(opt.device, opt.device_index);
   PointData data;
   BuildOptions build = opt.build;
