@@ -67,7 +67,8 @@ cutrace_layer(builders
   SOURCES builders/accel_builder.cpp builders/bvh_builder.cpp builders/cwbvh_builder.cpp
           builders/hierarchical_grid_builder.cpp builders/kdtree_builder.cpp builders/lbvh_builder.cpp
           builders/uniform_grid_builder.cpp builders/bvh_wide_cpu_builder.cpp builders/structure_file.cpp
-  CUDA_SOURCES builders/cuda/gpu_bvh_builder.cu
+          builders/accel_refit.cpp
+  CUDA_SOURCES builders/cuda/gpu_bvh_builder.cu builders/cuda/gpu_refit.cu
   DEPS cutrace_accel)
 
 cutrace_layer(trace

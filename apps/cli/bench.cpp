@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
@@ -168,6 +169,66 @@ nlohmann::json bench_closest_points(const Scene& scene, const std::vector<Ray>& 
   return rec;
 }
 
+/// The refit query kind: the scene's vertices moved by a smooth wobble of 0.5 % of its diagonal,
+/// alternating between two such poses, Tracer::update_vertices timed over the runs (the refit: its
+/// kernels on the GPU, host time on the CPU; the rebuild ratio is infinite, so every run refits a
+/// structure that refits and rebuilds any other), then the last pose's primary hits validated
+/// against the CPU brute force on the moved scene. Returns the record; `bad` counts the disagreements.
+nlohmann::json bench_refit(const Scene& scene, const std::vector<Ray>& primary, const BenchOptions& o, DeviceKind device,
+                           AccelKind accel, BvhBuilder builder, size_t* bad) {
+  const float diag = length(scene.bounds().extent());
+  const float amp = 0.005f * diag, k = 6.2831853f * 3.f / (diag > 0.f ? diag : 1.f);
+  auto pose = [&](float phase) {
+    std::vector<Vec3f> p = scene.positions;
+    for (Vec3f& v : p)
+      v = v + Vec3f(std::sin(k * v.y + phase), std::sin(k * v.z + phase), std::sin(k * v.x + phase)) * amp;
+    return p;
+  };
+  const std::vector<Vec3f> poses[2] = {pose(0.f), pose(1.f)};
+  TraceOptions opt;
+  opt.device = device;
+  opt.accel = accel;
+  opt.build.bvh_builder = builder;
+  opt.build.threads = o.threads;
+  opt.threads = o.threads;
+  opt.rebuild_ratio = INFINITY;
+  Tracer tracer(scene, opt);
+  int next = 0;
+  auto once = [&] {
+    const std::vector<Vec3f>& p = poses[next];
+    next ^= 1;
+    const UpdateStats& u = tracer.update_vertices(p.data(), p.size());
+    return u.refit ? u.refit_ms : u.rebuild_ms;
+  };
+  for (int w = 0; w < o.warmup; ++w) once();
+  std::vector<double> ms;
+  for (int r = 0; r < o.runs; ++r) ms.push_back(once());
+  const UpdateStats last = tracer.last_update();
+  Scene moved = scene;
+  moved.positions = poses[next ^ 1];
+  std::vector<Hit> hits(primary.size());
+  tracer.closest_hit(primary.data(), primary.size(), hits.data());
+  size_t checked = 0;
+  *bad = validate(moved, opt, primary, false, hits, {}, o.validate, &checked);
+  nlohmann::json rec;
+  rec["query"] = "refit";
+  rec["triangles"] = scene.num_triangles();
+  rec["accel"] = to_string(accel);
+  rec["builder"] = to_string(builder);
+  rec["device"] = to_string(device);
+  rec["runs"] = o.runs;
+  rec["refit"] = last.refit;  // false: this structure is rebuilt on update, the times are rebuilds
+  rec["ms_median"] = median(ms);
+  rec["ms_min"] = *std::min_element(ms.begin(), ms.end());
+  rec["ms_max"] = *std::max_element(ms.begin(), ms.end());
+  rec["sah_cost_build"] = last.sah_cost_build;
+  rec["sah_cost_refit"] = last.sah_cost_refit;
+  rec["validated_rays"] = checked;
+  rec["validation"] = *bad == 0 ? "ok" : "FAILED";
+  rec["mismatches"] = *bad;
+  return rec;
+}
+
 int run_bench(const BenchOptions& o) {
   const std::string views_file = o.views_file.empty() ? o.scenes_dir + "/views.json" : o.views_file;
   std::vector<View> views = read_views(views_file);
@@ -228,11 +289,12 @@ int run_bench(const BenchOptions& o) {
     tile_orders.push_back(r == "tiles");
   }
   if (tile_orders.empty()) tile_orders.push_back(true);
-  bool query_rays = false, query_points = false;
+  bool query_rays = false, query_points = false, query_refit = false;
   for (const auto& q : split_list(o.queries)) {
     if (q == "rays") query_rays = true;
     else if (q == "closest-point") query_points = true;
-    else throw Error("--query: unknown query kind '" + q + "' (choose rays, closest-point)");
+    else if (q == "refit") query_refit = true;
+    else throw Error("--query: unknown query kind '" + q + "' (choose rays, closest-point, refit)");
   }
   if (!query_rays) variants.clear();
   if (query_points && o.points == 0) throw Error("--points must be at least 1");
@@ -440,6 +502,23 @@ int run_bench(const BenchOptions& o) {
       std::fflush(stdout);
       records.push_back(rec);
     }
+    if (query_refit)
+      for (AccelKind accel : accels)
+        for (BvhBuilder builder : structure_info(accel).binary_bvh ? builders : std::vector<BvhBuilder>{BvhBuilder::Sah}) {
+          size_t bad = 0;
+          nlohmann::json rec = bench_refit(scene, primary, o, device, accel, builder, &bad);
+          rec["scene"] = view.name;
+          rec["card"] = card;
+          rec["commit"] = o.commit.empty() ? CUTRACE_GIT_COMMIT : o.commit;
+          rec["date"] = utc_now();
+          if (bad) ++failures;
+          std::printf("%-10s %-14s %-10s %-6s %-6s %10.3f ms  SAH %.2f -> %.2f  %s (%zu/%zu)\n", view.name.c_str(),
+                      rec["refit"].get<bool>() ? "refit" : "rebuild", to_string(accel), to_string(builder), to_string(device),
+                      rec["ms_median"].get<double>(), rec["sah_cost_build"].get<double>(), rec["sah_cost_refit"].get<double>(),
+                      bad ? "FAILED" : "ok", rec["validated_rays"].get<size_t>() - bad, rec["validated_rays"].get<size_t>());
+          std::fflush(stdout);
+          records.push_back(rec);
+        }
   }
   // write all records at once, atomically
   std::string lines;
@@ -466,7 +545,8 @@ Command add_bench_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--ray-order", bo->ray_orders, "Comma-separated orders primary rays are traced in on the GPU: tiles (8x4 pixels per warp), rows")
       ->capture_default_str();
-  cmd->add_option("--query", bo->queries, "Comma-separated query kinds: rays (the --ray-kind rays on every --accel), closest-point")
+  cmd->add_option("--query", bo->queries, "Comma-separated query kinds: rays (the --ray-kind rays on every --accel), closest-point, "
+                  "refit (update_vertices of a moving mesh on every --accel and --builder)")
       ->capture_default_str();
   cmd->add_option("--points", bo->points, "Query points of the closest-point kind")->capture_default_str()->check(number_in(1, 1e9));
   cmd->add_option("--device", bo->device, "cuda or cpu")->capture_default_str();

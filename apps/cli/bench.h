@@ -19,7 +19,8 @@ struct BenchOptions {
   std::string ray_orders = "tiles";
   std::string cpu_traversal = "auto";  ///< CPU traversal of bvh (CpuTraversal)
   /// comma-separated query kinds: rays (the ray kinds above, on every structure) and/or
-  /// closest-point (PointQueries on points near and around the surface, docs/queries.md)
+  /// closest-point (PointQueries on points near and around the surface, docs/queries.md) and/or
+  /// refit (Tracer::update_vertices of the scene under a wobble, on every structure and builder)
   std::string queries = "rays";
   size_t points = 1000000;  ///< query points of the closest-point kind
   std::string device = "cuda";

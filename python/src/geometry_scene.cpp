@@ -1,6 +1,7 @@
 // GeometryScene: geometries in, one cutrace Scene + Tracer + primitive tables out on commit.
 #include "geometry_scene.h"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -27,7 +28,7 @@ uint32_t GeometryScene::add_triangles(const std::vector<Vec3f>& vertices, const 
       throw std::invalid_argument("triangle " + std::to_string(k / 3) + " has vertex index " + std::to_string(indices[k]) +
                                   ", out of range for " + std::to_string(vertices.size()) + " vertices");
   const uint32_t base = uint32_t(positions_.size());
-  geometries_.push_back({false, num_triangles(), uint32_t(nt)});
+  geometries_.push_back({false, num_triangles(), uint32_t(nt), uint32_t(positions_.size()), uint32_t(vertices.size())});
   positions_.insert(positions_.end(), vertices.begin(), vertices.end());
   for (int64_t i : indices) indices_.push_back(base + uint32_t(i));
   queries_.reset();
@@ -66,18 +67,50 @@ void GeometryScene::commit() {
       t.local_id[first + k] = k;
     }
   }
-  t.tri_normal.resize(nt);
-  for (uint32_t i = 0; i < nt; ++i)
-    t.tri_normal[i] = unit_triangle_normal(positions_[indices_[3 * i]], positions_[indices_[3 * i + 1]], positions_[indices_[3 * i + 2]]);
   t.spheres = spheres_;
   tables_ = std::move(t);
+  set_normals();
 
   const Scene scene = as_scene();
   TraceOptions opt = opt_;
   if (np == 0) opt.accel = AccelKind::Brute;  // nothing to build: every ray misses
   tracer_ = std::make_unique<Tracer>(scene, opt);
-  queries_ = opt.device == DeviceKind::Cuda ? make_gpu_queries(*tracer_, tables_)
-                                            : make_cpu_queries(*tracer_, tables_, opt.threads);
+  make_queries();
+}
+
+void GeometryScene::set_normals() {
+  const uint32_t nt = num_triangles();
+  tables_.tri_normal.resize(nt);
+  for (uint32_t i = 0; i < nt; ++i)
+    tables_.tri_normal[i] =
+        unit_triangle_normal(positions_[indices_[3 * i]], positions_[indices_[3 * i + 1]], positions_[indices_[3 * i + 2]]);
+}
+
+void GeometryScene::make_queries() {
+  queries_ = opt_.device == DeviceKind::Cuda ? make_gpu_queries(*tracer_, tables_)
+                                             : make_cpu_queries(*tracer_, tables_, opt_.threads);
+}
+
+UpdateStats GeometryScene::update_vertices(uint32_t geometry_id, const std::vector<Vec3f>& vertices) {
+  if (geometry_id >= geometries_.size())
+    throw std::invalid_argument("no geometry " + std::to_string(geometry_id) + ": the scene has " +
+                                std::to_string(geometries_.size()));
+  const Geometry& g = geometries_[geometry_id];
+  if (g.spheres)
+    throw std::invalid_argument("geometry " + std::to_string(geometry_id) + " holds spheres; update_vertices moves triangle meshes");
+  if (vertices.size() != g.num_vertices)
+    throw std::invalid_argument("geometry " + std::to_string(geometry_id) + " has " + std::to_string(g.num_vertices) +
+                                " vertices, got " + std::to_string(vertices.size()));
+  for (size_t v = 0; v < vertices.size(); ++v)
+    if (!is_finite(vertices[v])) throw std::invalid_argument("vertex " + std::to_string(v) + " is not finite");
+  std::copy(vertices.begin(), vertices.end(), positions_.begin() + g.first_vertex);
+  points_.reset();  // its BVH is built over the old vertices
+  if (!tracer_) return UpdateStats{};
+  queries_.reset();
+  const UpdateStats u = tracer_->update_vertices(positions_.data(), positions_.size());
+  set_normals();
+  make_queries();
+  return u;
 }
 
 QueryBackend& GeometryScene::queries() {

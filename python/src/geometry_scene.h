@@ -21,6 +21,13 @@ class GeometryScene {
   /// Adds spheres; returns their geometry id. Throws std::invalid_argument on a bad sphere.
   uint32_t add_spheres(const std::vector<Sphere>& spheres);
 
+  /// Moves the vertices of triangle geometry `geometry_id` (as many as it was added with). A
+  /// committed scene refits or rebuilds its structure (Tracer::update_vertices) and returns what it
+  /// did; an uncommitted one just takes the vertices (stats all default). Throws
+  /// std::invalid_argument, changing nothing, on a bad id, a sphere geometry, a wrong count or a
+  /// non-finite vertex.
+  UpdateStats update_vertices(uint32_t geometry_id, const std::vector<Vec3f>& vertices);
+
   /// The queries of the committed scene (commits first if geometry was added since).
   QueryBackend& queries();
   /// The engine's tracer of the committed scene.
@@ -41,8 +48,14 @@ class GeometryScene {
     bool spheres;
     uint32_t first;  ///< first triangle / sphere in the scene's arrays
     uint32_t count;
+    uint32_t first_vertex = 0;  ///< triangles: their vertices in positions_
+    uint32_t num_vertices = 0;
   };
   void commit();
+  /// The triangle normals of tables_ from positions_.
+  void set_normals();
+  /// queries_ over tracer_ and tables_.
+  void make_queries();
   Scene as_scene() const;
   uint32_t next_geometry_id(size_t prims) const;
 

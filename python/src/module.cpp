@@ -252,6 +252,23 @@ class RaycastingScene {
     return add_triangles(np.attr("ascontiguousarray")(v, "dtype"_a = np.attr("float32")), t);
   }
 
+  nb::dict update_vertices(uint32_t geometry_id, nb::handle vertices) {
+    const ArrayRef v = borrow_array(vertices, "vertices");
+    require_shape(v, "vertices", 2, 3, "(N, 3)");
+    const std::vector<float> vf = float32_elements(v, "vertices");
+    std::vector<Vec3f> pos(vf.size() / 3);
+    for (size_t i = 0; i < pos.size(); ++i) pos[i] = Vec3f(vf[3 * i], vf[3 * i + 1], vf[3 * i + 2]);
+    const UpdateStats u = locked([&] { return scene_.update_vertices(geometry_id, pos); });
+    nb::dict d;
+    d["refit"] = u.refit;
+    d["rebuilt"] = u.rebuilt;
+    d["sah_cost_build"] = u.sah_cost_build;
+    d["sah_cost_refit"] = u.sah_cost_refit;
+    d["refit_ms"] = u.refit_ms;
+    d["rebuild_ms"] = u.rebuild_ms;
+    return d;
+  }
+
   uint32_t add_spheres(nb::handle centers, nb::handle radii) {
     const ArrayRef c = borrow_array(centers, "centers");
     require_shape(c, "centers", 2, 3, "(N, 3)");
@@ -814,6 +831,12 @@ void register_module(nb::module_& m) {
            "Adds a triangle mesh: vertex_positions float32 (N, 3), triangle_indices integer (M, 3) "
            "(uint32 as in Open3D; int32 / int64 too). Or add_triangles(mesh) with a cutrace.Scene. Returns the "
            "geometry id. Indices out of range or non-finite vertices raise ValueError.")
+      .def("update_vertices", &RaycastingScene::update_vertices, "geometry_id"_a, "vertices"_a,
+           "Moves the vertices of triangle geometry geometry_id: vertices float32 (N, 3), N as added. The "
+           "structure is refit (bvh, bvh-stackless, cwbvh; on the GPU for bvh and bvh-stackless) and rebuilt when its "
+           "SAH cost grew past the rebuild ratio, other structures are rebuilt. Returns a dict: refit, rebuilt, "
+           "sah_cost_build, sah_cost_refit, refit_ms, rebuild_ms (defaults before the first query, when nothing "
+           "is built yet). A bad id, a sphere geometry, a wrong count or non-finite vertices raise ValueError.")
       .def("add_spheres", &RaycastingScene::add_spheres, "centers"_a, "radii"_a,
            "Adds spheres: centers float32 (N, 3), radii float32 (N,) or one number. Returns the geometry id.")
       .def("cast_rays", &RaycastingScene::cast_rays, "rays"_a, "nthreads"_a = 0, nb::kw_only(),

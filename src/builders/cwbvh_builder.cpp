@@ -25,6 +25,17 @@
 namespace cutrace {
 namespace {
 
+/// Sign of the exact real p + q·scale − x (−1, 0, 1): q·scale is exact in double, and the sum's
+/// rounding error is recovered by Knuth's two-sum, so the comparison is exact.
+int exact_plane_cmp(float p, float scale, int q, float x) {
+  const double a = double(p), b = double(q) * double(scale);
+  const double sum = a + b;
+  const double bb = sum - a;
+  const double err = (a - (sum - bb)) + (b - bb);
+  if (sum != double(x)) return sum > double(x) ? 1 : -1;
+  return err > 0.0 ? 1 : (err < 0.0 ? -1 : 0);
+}
+
 /// Binary tree node of the conversion: primitive range [first, first + count) of `order` covers
 /// the whole subtree (depth-first builds keep subtrees contiguous).
 struct BinNode {
@@ -144,51 +155,6 @@ struct Converter {
     }
   }
 
-  /// Sign of the exact real p + q·scale − x (−1, 0, 1): q·scale is exact in double, and the sum's
-  /// rounding error is recovered by Knuth's two-sum, so the comparison is exact.
-  static int exact_plane_cmp(float p, float scale, int q, float x) {
-    const double a = double(p), b = double(q) * double(scale);
-    const double sum = a + b;
-    const double bb = sum - a;
-    const double err = (a - (sum - bb)) + (b - bb);
-    if (sum != double(x)) return sum > double(x) ? 1 : -1;
-    return err > 0.0 ? 1 : (err < 0.0 ? -1 : 0);
-  }
-
-  /// Grid origin and exponents of `node` so that 255 steps reach the box's high corner.
-  static void set_grid(CwbvhNode& node, const Aabb& box) {
-    node.p = box.lo;
-    for (int a = 0; a < 3; ++a) {
-      const double ext = double(box.hi[a]) - double(box.lo[a]);
-      int e = ext > 0.0 ? int(std::ceil(std::log2(ext / 255.0))) : -126;
-      e = std::min(127, std::max(-126, e));
-      while (e < 127 && (cwbvh_plane(box.lo[a], cwbvh_scale(uint8_t(e + 127)), 255) < box.hi[a] ||
-                         exact_plane_cmp(box.lo[a], cwbvh_scale(uint8_t(e + 127)), 255, box.hi[a]) < 0))
-        ++e;
-      node.e[a] = uint8_t(e + 127);
-    }
-  }
-
-  /// Conservative quantization of child box `b` into slot `s`: floor for lo, ceil for hi, then
-  /// stepped until the dequantized planes (as traversal computes them) enclose the box.
-  static void quantize(CwbvhNode& node, uint32_t s, const Aabb& b) {
-    uint8_t* qlo[3] = {node.q_lo_x, node.q_lo_y, node.q_lo_z};
-    uint8_t* qhi[3] = {node.q_hi_x, node.q_hi_y, node.q_hi_z};
-    for (int a = 0; a < 3; ++a) {
-      const float p = node.p[a], scale = cwbvh_scale(node.e[a]);
-      int lo = int(std::floor((double(b.lo[a]) - p) / scale));
-      int hi = int(std::ceil((double(b.hi[a]) - p) / scale));
-      lo = std::min(255, std::max(0, lo));
-      hi = std::min(255, std::max(0, hi));
-      // both the float dequantization (the exact path of traversal) and the exact planes (its
-      // FMA form, CwbvhNodeRay) must enclose the box
-      while (lo > 0 && (cwbvh_plane(p, scale, uint8_t(lo)) > b.lo[a] || exact_plane_cmp(p, scale, lo, b.lo[a]) > 0)) --lo;
-      while (hi < 255 && (cwbvh_plane(p, scale, uint8_t(hi)) < b.hi[a] || exact_plane_cmp(p, scale, hi, b.hi[a]) < 0)) ++hi;
-      qlo[a][s] = uint8_t(lo);
-      qhi[a][s] = uint8_t(hi);
-    }
-  }
-
   /// Fills wide node `w` from binary node `k` and recurses into its inner children.
   void emit(uint32_t w, uint32_t k, uint32_t depth) {
     if (depth > kCwbvhMaxDepth)
@@ -214,14 +180,14 @@ struct Converter {
     for (uint32_t i = 0; i < n; ++i) kid_in_slot[slot_of[i]] = int(i);
 
     CwbvhNode node{};
-    set_grid(node, parent);
+    cwbvh_set_grid(node, parent);
     node.child_base = uint32_t(out.nodes.size());
     node.tri_base = uint32_t(out.order.size());
     uint32_t inner[kCwbvhWidth], num_inner = 0;
     for (uint32_t s = 0; s < kCwbvhWidth; ++s) {
       if (kid_in_slot[s] < 0) continue;
       const BinNode& c = bin[kids[kid_in_slot[s]]];
-      quantize(node, s, c.box);
+      cwbvh_quantize(node, s, c.box);
       const double rel = c.box.area() / root_area;
       if (c.count > kCwbvhMaxLeafSize) {
         node.imask |= uint8_t(1u << s);
@@ -243,6 +209,37 @@ struct Converter {
 };
 
 }  // namespace
+
+void cwbvh_set_grid(CwbvhNode& node, const Aabb& box) {
+  node.p = box.lo;
+  for (int a = 0; a < 3; ++a) {
+    const double ext = double(box.hi[a]) - double(box.lo[a]);
+    int e = ext > 0.0 ? int(std::ceil(std::log2(ext / 255.0))) : -126;
+    e = std::min(127, std::max(-126, e));
+    while (e < 127 && (cwbvh_plane(box.lo[a], cwbvh_scale(uint8_t(e + 127)), 255) < box.hi[a] ||
+                       exact_plane_cmp(box.lo[a], cwbvh_scale(uint8_t(e + 127)), 255, box.hi[a]) < 0))
+      ++e;
+    node.e[a] = uint8_t(e + 127);
+  }
+}
+
+void cwbvh_quantize(CwbvhNode& node, uint32_t s, const Aabb& b) {
+  uint8_t* qlo[3] = {node.q_lo_x, node.q_lo_y, node.q_lo_z};
+  uint8_t* qhi[3] = {node.q_hi_x, node.q_hi_y, node.q_hi_z};
+  for (int a = 0; a < 3; ++a) {
+    const float p = node.p[a], scale = cwbvh_scale(node.e[a]);
+    int lo = int(std::floor((double(b.lo[a]) - p) / scale));
+    int hi = int(std::ceil((double(b.hi[a]) - p) / scale));
+    lo = std::min(255, std::max(0, lo));
+    hi = std::min(255, std::max(0, hi));
+    // both the float dequantization (the exact path of traversal) and the exact planes (its
+    // FMA form, CwbvhNodeRay) must enclose the box
+    while (lo > 0 && (cwbvh_plane(p, scale, uint8_t(lo)) > b.lo[a] || exact_plane_cmp(p, scale, lo, b.lo[a]) > 0)) --lo;
+    while (hi < 255 && (cwbvh_plane(p, scale, uint8_t(hi)) < b.hi[a] || exact_plane_cmp(p, scale, hi, b.hi[a]) < 0)) ++hi;
+    qlo[a][s] = uint8_t(lo);
+    qhi[a][s] = uint8_t(hi);
+  }
+}
 
 BuildOptions cwbvh_binary_options(const BuildOptions& opt) {
   BuildOptions bopt = opt;

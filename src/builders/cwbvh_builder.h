@@ -28,6 +28,15 @@ BuildOptions cwbvh_binary_options(const BuildOptions& opt);
 /// cwbvh_binary_options) into 8-wide nodes. Throws cutrace::Error on a tree deeper than kCwbvhMaxDepth.
 CwbvhBuildResult cwbvh_from_binary(const std::vector<Aabb>& boxes, BvhBuildResult bvh);
 
+/// Grid origin and exponents of `node` for the (non-empty) box of its children, so that 255 steps
+/// reach the box's high corner (the builder's, and the refit's requantization: accel_refit.cpp).
+void cwbvh_set_grid(CwbvhNode& node, const Aabb& box);
+
+/// Conservative quantization of child box `b` (non-empty, inside the node's grid) into slot `s`:
+/// floor for lo, ceil for hi, then stepped until both the float dequantization and the exact planes
+/// p + q·scale (traversal's two box tests) enclose the box.
+void cwbvh_quantize(CwbvhNode& node, uint32_t s, const Aabb& b);
+
 /// Fills out's blob, view and stats from `r` (out.prims already in r.order).
 void set_cwbvh_accel(BuiltAccel& out, const CwbvhBuildResult& r, const BuildOptions& opt);
 

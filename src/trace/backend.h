@@ -7,13 +7,30 @@
 #include <vector>
 
 #include "cutrace/accel/faces.h"
+#include "cutrace/trace/refine_t.h"
 #include "cutrace/trace/tracer.h"
 
 namespace cutrace {
 
+/// What a refit did (Backend::refit).
+struct RefitReport {
+  double sah_cost = -1.0;  ///< SAH cost after the refit, normalised as AccelBuildStats::sah_cost
+  double ms = 0.0;         ///< the refit: kernels (CUDA events) on the GPU, host time on the CPU
+};
+
 class Backend {
  public:
   virtual ~Backend() = default;
+  /// Refit after primitives moved: `by_id` holds every primitive in id order (same ids and kinds
+  /// as the build's). The records take their slots and the structure's boxes are recomputed over its
+  /// topology (builders/refit.h). False, with nothing changed, for a structure that is not refit
+  /// (the Tracer rebuilds it then).
+  virtual bool refit(const std::vector<PackedPrim>& by_id, RefitReport& report) = 0;
+  /// The records and id → slot map refine_hit_t reads, in the backend's memory.
+  virtual RefineView refine_view() const = 0;
+  /// Whether closest-hit queries refine t (trace/refine_t.h; TraceOptions::refine_t). The walks
+  /// turn it off for their inner queries (they step along the traversal's t: UnrefinedQueries).
+  bool refine_t = false;
   /// Host arrays (the CUDA backend stages them through device buffers).
   virtual void closest_hit(const Ray* rays, size_t n, Hit* hits, TraversalStats* stats, TraceTiming& timing) = 0;
   virtual void any_hit(const Ray* rays, size_t n, uint8_t* occ, TraversalStats* stats, TraceTiming& timing) = 0;
@@ -28,6 +45,32 @@ class Backend {
   /// TraceOptions::image_width for the next queries (the CPU backend ignores it).
   virtual void set_image_width(uint32_t width) = 0;
 };
+
+/// Turns a backend's refinement of t off for a scope: the walks' inner queries.
+class UnrefinedQueries {
+ public:
+  explicit UnrefinedQueries(Backend& b) : b_(b), saved_(b.refine_t) { b.refine_t = false; }
+  ~UnrefinedQueries() { b_.refine_t = saved_; }
+  UnrefinedQueries(const UnrefinedQueries&) = delete;
+  UnrefinedQueries& operator=(const UnrefinedQueries&) = delete;
+
+ private:
+  Backend& b_;
+  bool saved_;
+};
+
+/// id → position of each primitive among `prims` (a structure's records), or empty when every
+/// primitive sits at its id (RefineView::slot_of_id null).
+inline std::vector<uint32_t> slots_of_ids(const std::vector<PackedPrim>& prims) {
+  std::vector<uint32_t> slot(prims.size());
+  bool identity = true;
+  for (size_t s = 0; s < prims.size(); ++s) {
+    slot[prims[s].id] = uint32_t(s);
+    identity = identity && prims[s].id == s;
+  }
+  if (identity) slot.clear();
+  return slot;
+}
 
 /// Triangle normals and spheres in primitive-id order (host), made from the scene by the Tracer.
 struct FaceTable {

@@ -2,6 +2,8 @@
 #include "cutrace/trace/tracer.h"
 
 #include <algorithm>
+#include <chrono>
+#include <cmath>
 #include <fstream>
 #include <thread>
 
@@ -142,6 +144,9 @@ void check_trace_options(const TraceOptions& opt) {
   if ((opt.cpu_traversal == CpuTraversal::Portable || opt.cpu_traversal == CpuTraversal::Avx2) &&
       opt.kernel == TraceKernel::Wavefront)
     throw Error("the wavefront kernels run the binary BVH; the wide CPU traversals are single-ray loops");
+  if (!(opt.rebuild_ratio >= 1.0))
+    throw Error("the rebuild ratio must be at least 1 (infinity: never rebuild after a refit), not " +
+                std::to_string(opt.rebuild_ratio));
   if (opt.accel != AccelKind::Brute && opt.triangle != TriangleAlgo::Watertight)
     throw Error(std::string("the ") + to_string(opt.triangle) + " triangle test is available with --accel brute only; '" +
                 to_string(opt.accel) + "' uses the watertight test");
@@ -162,12 +167,25 @@ Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
   check_trace_options(opt);
   faces_ = std::make_unique<const FaceTable>(FaceTable::of(scene));
   check_device(opt.device, opt.device_index);
-  if (builds_on_device(opt)) {
-    backend_ = make_cuda_backend_built_on_device(scene.packed_primitives(), opt);
-    return;
+  geometry_ = std::make_unique<Scene>();
+  geometry_->positions = scene.positions;
+  geometry_->indices = scene.indices;
+  geometry_->spheres = scene.spheres;
+  build(scene.packed_primitives());
+}
+
+void Tracer::build(std::vector<PackedPrim> prims) {
+  std::unique_ptr<Backend> b;
+  if (builds_on_device(opt_)) {
+    b = make_cuda_backend_built_on_device(std::move(prims), opt_);
+  } else {
+    BuiltAccel built = build_accel(opt_.accel, std::move(prims), opt_.build);
+    b = opt_.device == DeviceKind::Cuda ? make_cuda_backend(std::move(built), opt_) : make_cpu_backend(std::move(built), opt_);
   }
-  BuiltAccel built = build_accel(opt.accel, scene.packed_primitives(), opt.build);
-  backend_ = opt.device == DeviceKind::Cuda ? make_cuda_backend(std::move(built), opt) : make_cpu_backend(std::move(built), opt);
+  b->refine_t = opt_.refine_t;
+  walker_.reset();  // it holds the backend it walks
+  backend_ = std::move(b);
+  build_sah_cost_ = backend_->build_stats().sah_cost;
 }
 
 Tracer::Tracer(BuiltAccel built, const TraceOptions& opt) : opt_(opt) {
@@ -175,6 +193,41 @@ Tracer::Tracer(BuiltAccel built, const TraceOptions& opt) : opt_(opt) {
   check_trace_options(opt_);
   check_device(opt_.device, opt_.device_index);
   backend_ = opt_.device == DeviceKind::Cuda ? make_cuda_backend(std::move(built), opt_) : make_cpu_backend(std::move(built), opt_);
+  backend_->refine_t = opt_.refine_t;
+  build_sah_cost_ = backend_->build_stats().sah_cost;
+}
+
+const UpdateStats& Tracer::update_vertices(const Vec3f* positions, size_t count) {
+  if (!geometry_)
+    throw Error("update_vertices: this Tracer traces a structure built beforehand (a BuiltAccel or a saved file) and holds "
+                "no scene whose vertices could move; make the Tracer from the Scene");
+  if (count != geometry_->positions.size())
+    throw Error("update_vertices: " + std::to_string(count) + " positions given, but the scene has " +
+                std::to_string(geometry_->positions.size()) + " vertices");
+  for (size_t i = 0; i < count; ++i)
+    if (!is_finite(positions[i]))
+      throw Error("update_vertices: position " + std::to_string(i) + " is not finite (" + std::to_string(positions[i].x) +
+                  ", " + std::to_string(positions[i].y) + ", " + std::to_string(positions[i].z) + ")");
+  std::copy(positions, positions + count, geometry_->positions.begin());
+  std::vector<PackedPrim> prims = geometry_->packed_primitives();
+  walker_.reset();  // it holds the face table
+  faces_ = std::make_unique<const FaceTable>(FaceTable::of(*geometry_));
+  UpdateStats u;
+  u.sah_cost_build = build_sah_cost_;
+  RefitReport r;
+  if (backend_->refit(prims, r)) {
+    u.refit = true;
+    u.sah_cost_refit = r.sah_cost;
+    u.refit_ms = r.ms;
+  }
+  if (!u.refit || (build_sah_cost_ > 0.0 && r.sah_cost > opt_.rebuild_ratio * build_sah_cost_)) {
+    const auto t0 = std::chrono::steady_clock::now();
+    build(std::move(prims));
+    u.rebuilt = true;
+    u.rebuild_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  }
+  update_ = u;
+  return update_;
 }
 
 std::unique_ptr<Tracer> Tracer::load(const std::string& path, const TraceOptions& opt, const Scene* scene) {

@@ -9,7 +9,11 @@
 //   bool any_of(n, f)                       f(i) for every i; true when some f(i) returned true
 //   uint64_t exclusive_scan(in, m, out)     out[j] = in[0] + … + in[j-1] for j < m; returns the sum
 //   FaceView faces()                        triangle normals and spheres (accel/faces.h)
+//   const RefineView* refine()              the records to refine t from (trace/refine_t.h), or
+//                                           null when the Tracer does not refine
 //
+// The walks step along the traversal's own t (closest() does not refine it: stepping past a
+// refined t could find the same hit again); the hits they return are refined at the end.
 // Each query walks along every ray: after a closest-hit query the ray's tmin moves to the next
 // float past the hit and the ray is queried again, until it misses. This is right for every
 // structure and device (a structure whose leaves share primitives cannot report one twice), at
@@ -21,6 +25,7 @@
 
 #include "cutrace/accel/faces.h"
 #include "cutrace/core/error.h"
+#include "cutrace/trace/refine_t.h"
 #include "cutrace/trace/tracer.h"
 
 namespace cutrace::walk {
@@ -62,6 +67,16 @@ CT_HDI bool step_all(const FaceView& f, Ray& ray, const Hit& h, bool cull, bool&
   return advance_past(ray, h.t);
 }
 
+/// Insertion sort of one ray's listed hits by (t, id) (hit_is_closer); they come nearly sorted.
+CT_HDI void sort_by_t(ListedHit* h, uint32_t m) {
+  for (uint32_t i = 1; i < m; ++i) {
+    const ListedHit x = h[i];
+    uint32_t j = i;
+    for (; j > 0 && hit_is_closer(x.hit.t, x.hit.prim, h[j - 1].hit); --j) h[j] = h[j - 1];
+    h[j] = x;
+  }
+}
+
 /// A working copy of the rays (the walk moves their tmin); invalid rays start ended.
 template <class Exec>
 Ray* copy_rays(Exec& ex, const Ray* given, size_t n) {
@@ -95,6 +110,10 @@ void closest_culled(Exec& ex, const Ray* given, size_t n, Hit* out) {
   const FaceView f = ex.faces();
   ex.for_each(n, [=] CT_HD(size_t i) { out[i] = miss_hit(); });
   run(ex, rays, hits, n, [=] CT_HD(size_t i) -> bool { return step_closest(f, rays[i], hits[i], out[i]); });
+  if (const RefineView* v = ex.refine()) {
+    const RefineView view = *v;
+    ex.for_each(n, [=] CT_HD(size_t i) { refine_hit_t(view, given[i], out[i]); });
+  }
 }
 
 /// occluded[i] = 1 when ray i hits a front face.
@@ -147,6 +166,12 @@ void list(Exec& ex, const Ray* given, size_t n, bool cull, uint32_t* splits,
     if (counted && cursor[i] < splits[i + 1]) out[cursor[i]++] = ListedHit{h, uint32_t(i)};
     return more;
   });
+  if (const RefineView* v = ex.refine()) {
+    const RefineView view = *v;
+    ex.for_each(size_t(total), [=] CT_HD(size_t k) { refine_hit_t(view, given[out[k].ray], out[k].hit); });
+    // hits closer together than the traversal's error may have swapped: each ray's back in t order
+    ex.for_each(n, [=] CT_HD(size_t i) { sort_by_t(out + splits[i], splits[i + 1] - splits[i]); });
+  }
 }
 
 }  // namespace cutrace::walk

@@ -68,6 +68,8 @@ class Blob {
     return reinterpret_cast<const T*>(off);  // an offset until View::relocate
   }
   const uint8_t* data() const { return reinterpret_cast<const uint8_t*>(words_.data()); }
+  /// Writable, for refits (builders/refit.h), which change boxes in place.
+  uint8_t* mutable_data() { return reinterpret_cast<uint8_t*>(words_.data()); }
   size_t size_bytes() const { return words_.size() * sizeof(Word); }
 
  private:

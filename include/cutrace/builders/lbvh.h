@@ -233,19 +233,49 @@ CT_HDI void lbvh_link(uint32_t i, const uint64_t* codes, uint32_t n, BuildNode* 
   parent[right] = n + i;
 }
 
-/// Bottom-up pass from binary leaf `leaf`: at each parent, `arrive(p)` counts the arrivals (an
-/// atomic counter per node) and returns true for the second, which combines both children — so
-/// every node is combined exactly once, after both children, whatever the order of the threads.
-template <class Arrive>
-CT_HDI void lbvh_refit_from(uint32_t leaf, BuildNode* nodes, const uint32_t* parent, CollapseRule rule, Arrive&& arrive) {
-  uint32_t cur = leaf;
-  for (;;) {
+/// The bottom-up pass of the linear builders and of refits (refit.h): from node `start` up
+/// through `parent` (kBuildNone above the root). At each parent p, `arrive(p)` counts the arrivals
+/// (an atomic counter per node) and returns true for the last child's, whose thread then calls
+/// `combine(p)` and goes on up — so every node is combined exactly once, after all its children,
+/// whatever the order of the threads.
+template <class Arrive, class Combine>
+CT_HDI void propagate_up(uint32_t start, const uint32_t* parent, Arrive&& arrive, Combine&& combine) {
+  for (uint32_t cur = start;;) {
     const uint32_t p = parent[cur];
     if (p == kBuildNone || !arrive(p)) return;
-    const uint32_t l = nodes[p].left, r = nodes[p].right;
-    nodes[p] = combine_nodes(l, r, load_build_node(nodes + l), load_build_node(nodes + r), rule);
+    combine(p);
     cur = p;
   }
+}
+
+/// Arrival at a binary node on the GPU: makes this thread's writes visible, then counts
+/// (counters[p - offset]); true for the second, which then reads its children past L1, after a
+/// second fence that also keeps the compiler from moving those reads above the count. (Host
+/// passes count with std::atomic instead.)
+struct ArriveAtomic {
+  uint32_t* counters;
+  uint32_t offset;
+  CT_HDI bool operator()(uint32_t p) const {
+#if CT_DEVICE_CODE
+    __threadfence();
+    const bool second = atomicAdd(&counters[p - offset], 1u) == 1u;
+    __threadfence();
+    return second;
+#else
+    (void)p;
+    return false;
+#endif
+  }
+};
+
+/// The builders' bottom-up pass from binary leaf `leaf` (propagate_up): each inner node is
+/// combined from its children, with its collapse decision.
+template <class Arrive>
+CT_HDI void lbvh_refit_from(uint32_t leaf, BuildNode* nodes, const uint32_t* parent, CollapseRule rule, Arrive&& arrive) {
+  propagate_up(leaf, parent, arrive, [&](uint32_t p) {
+    const uint32_t l = nodes[p].left, r = nodes[p].right;
+    nodes[p] = combine_nodes(l, r, load_build_node(nodes + l), load_build_node(nodes + r), rule);
+  });
 }
 
 // ---- the depth-first output

@@ -69,6 +69,13 @@ struct TraceOptions {
   /// in one process. The CPU is one device: 0.
   int device_index = 0;
   CpuTraversal cpu_traversal = CpuTraversal::Auto;  ///< CPU backend, bvh only
+  /// Refine the t of every returned hit (closest hits, listed hits) from the hit triangle's plane
+  /// in double precision (trace/refine_t.h), so t carries the error of t rather than of the
+  /// coordinates. Only t changes, never hit or miss or the primitive. docs/queries.md.
+  bool refine_t = true;
+  /// Tracer::update_vertices: a refit structure is rebuilt when its SAH cost after the refit
+  /// exceeds this multiple of its cost at the last build (≥ 1; infinity: never rebuild).
+  double rebuild_ratio = 1.5;
 };
 
 const char* to_string(DeviceKind d);
@@ -129,6 +136,16 @@ struct KernelInfo {
   int active_blocks_per_sm = 0; ///< resident blocks per SM at that block size
   int active_warps_per_sm = 0;
   int max_warps_per_sm = 0;     ///< the SM's limit: occupancy = active / max
+};
+
+/// What the last Tracer::update_vertices did.
+struct UpdateStats {
+  bool refit = false;    ///< the boxes were refit over the structure's topology (bvh, bvh-stackless, cwbvh)
+  bool rebuilt = false;  ///< the structure was built anew: another kind, or the SAH cost past rebuild_ratio
+  double sah_cost_build = -1.0;  ///< SAH cost at the last build before this update (< 0: not applicable)
+  double sah_cost_refit = -1.0;  ///< SAH cost after the refit (< 0: no refit)
+  double refit_ms = 0.0;    ///< the refit: its kernels (CUDA events) on the GPU, host time on the CPU
+  double rebuild_ms = 0.0;  ///< the rebuild (host time, uploads included)
 };
 
 /// Per-call options of the multi-hit queries.
@@ -202,6 +219,15 @@ class Tracer {
                         const std::function<ListedHit*(size_t)>& allocate, const HitFilter& filter = {},
                         void* stream = nullptr);
 
+  /// Moves the scene's vertices: `positions` (count entries) replaces Scene::positions; the
+  /// triangles' vertex indices and the spheres stay. bvh, bvh-stackless and cwbvh are refit
+  /// (builders/refit.h; on the GPU for bvh and bvh-stackless) and rebuilt when the SAH cost after
+  /// the refit exceeds opt.rebuild_ratio × the cost at build; other structures are rebuilt.
+  /// Throws cutrace::Error, changing nothing, when count is not the scene's vertex count, a position
+  /// is not finite, or the Tracer was made from a structure rather than a Scene.
+  const UpdateStats& update_vertices(const Vec3f* positions, size_t count);
+  const UpdateStats& last_update() const { return update_; }
+
   const TraceOptions& options() const { return opt_; }
   /// Sets TraceOptions::image_width for the next queries (0: rays in the order given).
   void set_image_width(uint32_t width);
@@ -219,7 +245,12 @@ class Tracer {
   std::unique_ptr<Backend> backend_;
   std::unique_ptr<const FaceTable> faces_;  ///< normals and spheres in id order (culling)
   std::unique_ptr<Walker> walker_;  ///< made on the first multi-hit query
+  std::unique_ptr<Scene> geometry_;  ///< positions, indices, spheres of the scene (update_vertices)
+  double build_sah_cost_ = -1.0;     ///< SAH cost at the last build
+  UpdateStats update_;
   Walker& walker();
+  /// Builds opt_.accel over `prims` (id order) on the backend's device: the backend anew.
+  void build(std::vector<PackedPrim> prims);
 };
 
 }  // namespace cutrace

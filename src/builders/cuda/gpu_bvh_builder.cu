@@ -116,24 +116,6 @@ __global__ void k_link(const uint64_t* codes, uint32_t n, BuildNode* nodes, uint
   if (i + 1 < n) lbvh_link(i, codes, n, nodes, parent);
 }
 
-/// Arrival at a parent: makes this thread's writes visible, then counts; true for the second,
-/// which then reads its children past L1 (load_build_node), after a second fence that also keeps
-/// the compiler from moving those reads above the count.
-struct ArriveAtomic {
-  uint32_t* counters;
-  uint32_t n;
-  CT_HDI bool operator()(uint32_t p) const {
-#if CT_DEVICE_CODE
-    __threadfence();
-    const bool second = atomicAdd(&counters[p - n], 1u) == 1u;
-    __threadfence();
-    return second;
-#else
-    return false;
-#endif
-  }
-};
-
 __global__ void k_refit(BuildNode* nodes, const uint32_t* parent, uint32_t n, uint32_t* counters, CollapseRule rule) {
   const uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
   if (i < n) lbvh_refit_from(i, nodes, parent, rule, ArriveAtomic{counters, n});

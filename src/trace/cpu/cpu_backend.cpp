@@ -3,6 +3,7 @@
 #include <chrono>
 #include <vector>
 
+#include "builders/accel_refit.h"
 #include "builders/bvh_wide_cpu_builder.h"
 #include "trace/cpu/wide_kernels.h"
 
@@ -15,17 +16,19 @@
 namespace cutrace {
 namespace {
 
+constexpr size_t kRefineGrain = 4096;  // hits per work item of the refinement pass
 constexpr size_t kRayGrain = 64;  // rays per work item: small enough to balance, large enough to amortize
 
 class CpuBackend final : public Backend {
  public:
-  CpuBackend(BuiltAccel built, const TraceOptions& opt) : opt_(opt), built_(std::move(built)) {
+  CpuBackend(BuiltAccel built, const TraceOptions& opt)
+      : opt_(opt), built_(std::move(built)), slot_of_id_(slots_of_ids(built_.prims)) {
     const bool wide = built_.kind == AccelKind::Bvh && opt.cpu_traversal != CpuTraversal::Scalar &&
                       opt.kernel != TraceKernel::Wavefront;
     if (!wide) return;
     isa_ = resolve_cpu_isa(opt.cpu_traversal);
     const auto t0 = std::chrono::steady_clock::now();
-    wide_ = build_wide_bvh_cpu(built_.view_as<BvhView>(built_.blob.data()), built_.prims.data());
+    convert_wide();
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     built_.stats.build_ms += ms;
     built_.stats.details += std::string(built_.stats.details.empty() ? "" : "; ") + "CPU traversal: 8-wide " +
@@ -36,6 +39,13 @@ class CpuBackend final : public Backend {
 
   void closest_hit(const Ray* rays, size_t n, Hit* hits, TraversalStats* stats, TraceTiming& timing) override {
     trace(false, rays, n, hits, nullptr, stats, timing);
+    if (!refine_t) return;
+    const auto t0 = std::chrono::steady_clock::now();
+    const RefineView view = refine_view();
+    parallel_for(n, kRefineGrain, opt_.threads, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) refine_hit_t(view, rays[i], hits[i]);
+    });
+    timing.trace_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   }
   void any_hit(const Ray* rays, size_t n, uint8_t* occ, TraversalStats* stats, TraceTiming& timing) override {
     trace(true, rays, n, nullptr, occ, stats, timing);
@@ -50,7 +60,26 @@ class CpuBackend final : public Backend {
   KernelInfo kernel_info(bool) const override { return KernelInfo{}; }
   void set_image_width(uint32_t) override {}  // CPU workers take contiguous chunks either way
 
+  RefineView refine_view() const override {
+    return {built_.prims.data(), slot_of_id_.empty() ? nullptr : slot_of_id_.data(), uint32_t(built_.prims.size())};
+  }
+
+  /// The host refit (builders/accel_refit.h); the wide layout is converted again from the refit
+  /// binary tree (its collapse depends on the boxes).
+  bool refit(const std::vector<PackedPrim>& by_id, RefitReport& report) override {
+    if (!refits(built_.kind)) return false;
+    if (!topology_) topology_ = std::make_unique<RefitTopology>(refit_topology(built_));
+    if (!topology_->complete) return false;
+    const auto t0 = std::chrono::steady_clock::now();
+    report.sah_cost = refit_accel(built_, *topology_, by_id, opt_.threads);
+    if (use_wide_) convert_wide();
+    report.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    return true;
+  }
+
  private:
+  void convert_wide() { wide_ = build_wide_bvh_cpu(built_.view_as<BvhView>(built_.blob.data()), built_.prims.data()); }
+
   [[noreturn]] static void host_only() {
     throw Error("the CPU backend takes host arrays; the *_device queries need the CUDA backend");
   }
@@ -166,6 +195,8 @@ class CpuBackend final : public Backend {
 
   TraceOptions opt_;
   BuiltAccel built_;
+  std::vector<uint32_t> slot_of_id_;  ///< refine_view: id → slot (empty: the same)
+  std::unique_ptr<RefitTopology> topology_;  ///< made on the first refit
   bool use_wide_ = false;
   CpuIsa isa_ = CpuIsa::Portable;
   WideBvhCpu wide_;

@@ -31,9 +31,14 @@ class HostExec {
   Hit* best(size_t n) { return grow(best_, n); }
   uint32_t* counts(size_t n) { return grow(counts_, n); }
   FaceView faces() const { return faces_; }
+  const RefineView* refine() {
+    refine_ = backend_.refine_view();
+    return backend_.refine_t ? &refine_ : nullptr;
+  }
 
   void closest(const Ray* rays, size_t n, Hit* hits) {
     TraceTiming t;
+    const UnrefinedQueries raw(backend_);
     backend_.closest_hit(rays, n, hits, nullptr, t);
     timing_->trace_ms += t.trace_ms;
   }
@@ -79,6 +84,7 @@ class HostExec {
 
   Backend& backend_;
   FaceView faces_;
+  RefineView refine_;
   unsigned threads_;
   TraceTiming* timing_ = nullptr;
   std::vector<Ray> rays_;

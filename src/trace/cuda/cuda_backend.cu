@@ -3,7 +3,13 @@
 // device (opt.device_index) through a DeviceScope, so backends on several devices share a process.
 #include <algorithm>
 
+#include <chrono>
+#include <memory>
+
+#include "builders/accel_refit.h"
 #include "builders/cuda/gpu_bvh_builder.h"
+#include "builders/cuda/gpu_refit.h"
+#include "cutrace/core/cuda/for_each.cuh"
 #include "cutrace/accel/bvh_wavefront.h"
 #include "cutrace/accel/dispatch.h"
 #include "trace/backend.h"
@@ -16,6 +22,12 @@ namespace {
 
 using cuda::DeviceBuffer;
 
+/// refine_hit_t over n closest hits: a pass of its own after the traversal (trace/refine_t.h).
+void refine_hits(RefineView view, const Ray* d_rays, size_t n, Hit* d_hits, cudaStream_t s) {
+  cuda::for_each_kernel<<<cuda::blocks_for(n), cuda::kBlock, 0, s>>>(
+      n, [=] CT_HD(size_t i) { refine_hit_t(view, d_rays[i], d_hits[i]); });
+}
+
 class CudaBackend final : public Backend {
  public:
   CudaBackend(BuiltAccel built, const TraceOptions& opt) : opt_(opt), built_(std::move(built)) {
@@ -23,6 +35,7 @@ class CudaBackend final : public Backend {
     prims_ = cuda::to_device(built_.prims, "primitives");
     blob_.allocate(built_.blob.size_bytes(), "acceleration structure");
     if (built_.blob.size_bytes()) blob_.upload(built_.blob.data(), built_.blob.size_bytes());
+    upload_slots();
     cuda::check(cudaDeviceSynchronize(), "uploading the scene");
     count_persistent_blocks();
   }
@@ -30,6 +43,8 @@ class CudaBackend final : public Backend {
   CudaBackend(cuda::DeviceBuiltAccel built, const TraceOptions& opt)
       : opt_(opt), built_(std::move(built.host)), prims_(std::move(built.prims)), blob_(std::move(built.blob)) {
     const cuda::DeviceScope on(opt_.device_index);
+    upload_slots();
+    cuda::check(cudaDeviceSynchronize(), "uploading the primitive slots");
     count_persistent_blocks();
   }
   /// Frees the device memory on the device it lives on (no throwing here: plain calls).
@@ -44,6 +59,8 @@ class CudaBackend final : public Backend {
     d_occ_.release();
     d_stats_.release();
     counter_.release();
+    slot_of_id_.release();
+    refit_.reset();
     wavefront_ = cuda::WavefrontBuffers{};
     if (switched) cudaSetDevice(previous);
   }
@@ -74,6 +91,33 @@ class CudaBackend final : public Backend {
   }
 
   void set_image_width(uint32_t width) override { opt_.image_width = width; }
+
+  RefineView refine_view() const override { return {prims_.get(), slot_of_id_.get(), uint32_t(built_.prims.size())}; }
+
+  /// bvh, bvh-stackless: the refit kernels on the device arrays (gpu_refit.h; the host copy of the
+  /// nodes stays as built, for statistics). cwbvh: refit and requantized on the host copy, then
+  /// uploaded (its quantization is host code; report.ms includes the upload).
+  bool refit(const std::vector<PackedPrim>& by_id, RefitReport& report) override {
+    if (!refits(built_.kind)) return false;
+    if (!topology_) topology_ = std::make_unique<RefitTopology>(refit_topology(built_));
+    if (!topology_->complete) return false;
+    const cuda::DeviceScope on(opt_.device_index);
+    if (built_.kind == AccelKind::Cwbvh) {
+      const auto t0 = std::chrono::steady_clock::now();
+      report.sah_cost = refit_accel(built_, *topology_, by_id, opt_.threads);
+      prims_.upload(built_.prims.data(), built_.prims.size());
+      blob_.upload(built_.blob.data(), built_.blob.size_bytes());
+      cuda::check(cudaStreamSynchronize(nullptr), "uploading the refit structure");
+      report.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      return true;
+    }
+    if (!refit_) refit_ = std::make_unique<cuda::DeviceBvhRefit>(*topology_);
+    const BvhView v = built_.view_as<BvhView>(reinterpret_cast<const uint8_t*>(blob_.get()));
+    Aabb root;
+    report.sah_cost = refit_->run(const_cast<BvhNode*>(v.nodes), v.num_nodes, prims_.get(), by_id, &root, &report.ms);
+    built_.rebase = RebaseFrame::around(root);
+    return true;
+  }
   size_t accel_bytes() const override { return blob_.bytes() + prims_.bytes(); }
   const AccelBuildStats& build_stats() const override { return built_.stats; }
 
@@ -110,8 +154,15 @@ class CudaBackend final : public Backend {
     cuda::EventTimer timer;
     timer.start(s);
     launch(args, nullptr);
+    if (!any_hit && refine_t) refine_hits(refine_view(), d_rays, n, d_hits, s);
     timing.trace_ms = timer.stop(s);
     cuda::check(cudaGetLastError(), "trace kernel");
+  }
+
+  /// refine_view's id → slot map on the device (null when every primitive sits at its id).
+  void upload_slots() {
+    const std::vector<uint32_t> slots = slots_of_ids(built_.prims);
+    slot_of_id_ = cuda::to_device(slots, "primitive slots");
   }
 
   void count_persistent_blocks() {
@@ -143,6 +194,9 @@ class CudaBackend final : public Backend {
   DeviceBuffer<uint8_t> d_occ_;
   DeviceBuffer<TraversalStats> d_stats_;
   DeviceBuffer<uint32_t> counter_;
+  DeviceBuffer<uint32_t> slot_of_id_;
+  std::unique_ptr<RefitTopology> topology_;     ///< made on the first refit
+  std::unique_ptr<cuda::DeviceBvhRefit> refit_;  ///< its device copy and scratch
   mutable cuda::WavefrontBuffers wavefront_;
   uint32_t persistent_blocks_ = 0;
 };

@@ -57,9 +57,14 @@ class DeviceExec {
   Hit* best(size_t n) { return reserved(best_, n, "hits"); }
   uint32_t* counts(size_t n) { return reserved(counts_, n, "hit counts"); }
   FaceView faces() const { return faces_; }
+  const RefineView* refine() {
+    refine_ = backend_.refine_view();
+    return backend_.refine_t ? &refine_ : nullptr;
+  }
 
   void closest(const Ray* rays, size_t n, Hit* hits) {
     TraceTiming t;
+    const UnrefinedQueries raw(backend_);
     backend_.closest_hit_device(rays, n, hits, nullptr, s_, t);
     timing_->trace_ms += t.trace_ms;
   }
@@ -118,6 +123,7 @@ class DeviceExec {
   DeviceBuffer<Vec3f> normals_;
   DeviceBuffer<Sphere> spheres_;
   FaceView faces_{};
+  RefineView refine_;
   cudaStream_t s_ = nullptr;
   TraceTiming* timing_ = nullptr;
   DeviceBuffer<Ray> rays_, staged_rays_;
