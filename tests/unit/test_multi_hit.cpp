@@ -10,6 +10,7 @@
 #include "cutrace/core/error.h"
 #include "cutrace/core/rng.h"
 #include "cutrace/scene/procedural.h"
+#include "cutrace/trace/refine_t.h"
 #include "cutrace/trace/tracer.h"
 
 using namespace cutrace;
@@ -50,7 +51,8 @@ std::vector<Ray> rays_for(size_t n, uint64_t seed) {
 }
 
 /// All hits of one ray, each primitive tested alone, sorted by (t, id); equal t kept once (the
-/// lower id), back faces dropped with `cull`.
+/// lower id), back faces dropped with `cull`; then t refined as the Tracer refines it
+/// (trace/refine_t.h), the order kept (the traversal's).
 std::vector<Hit> reference_hits(const std::vector<PackedPrim>& prims, const FaceView& faces, const Ray& ray, bool cull) {
   std::vector<Hit> all;
   if (!ray_is_valid(ray)) return all;
@@ -75,6 +77,8 @@ std::vector<Hit> reference_hits(const std::vector<PackedPrim>& prims, const Face
     out.push_back(h);
   }
   if (cull) out.erase(std::remove_if(out.begin(), out.end(), [&](const Hit& h) { return is_back_face(faces, ray, h); }), out.end());
+  const RefineView by_id{prims.data(), nullptr, uint32_t(prims.size())};
+  for (Hit& h : out) refine_hit_t(by_id, ray, h);
   return out;
 }
 
@@ -119,14 +123,16 @@ TEST(MultiHit, EveryStructureMatchesTheReference) {
       size_t total = 0, multi = 0;
       for (size_t i = 0; i < n; ++i) {
         const std::vector<Hit> ref = reference_hits(prims, faces.view, rays[i], cull);
+        std::vector<Hit> ref_listed = ref;  // lists come in the refined t order
+        std::stable_sort(ref_listed.begin(), ref_listed.end(), [](const Hit& a, const Hit& b) { return hit_is_closer(a.t, a.prim, b); });
         ASSERT_EQ(counts[i], ref.size()) << "ray " << i;
         ASSERT_EQ(splits[i], total);
         ASSERT_EQ(splits[i + 1] - splits[i], ref.size()) << "ray " << i;
         for (size_t k = 0; k < ref.size(); ++k) {
           const ListedHit& l = listed[splits[i] + k];
           EXPECT_EQ(l.ray, i);
-          EXPECT_EQ(l.hit.prim, ref[k].prim) << "ray " << i << " hit " << k;
-          EXPECT_EQ(l.hit.t, ref[k].t) << "ray " << i << " hit " << k;
+          EXPECT_EQ(l.hit.prim, ref_listed[k].prim) << "ray " << i << " hit " << k;
+          EXPECT_EQ(l.hit.t, ref_listed[k].t) << "ray " << i << " hit " << k;
         }
         const Hit want = ref.empty() ? miss_hit() : ref[0];
         EXPECT_EQ(closest[i].prim, want.prim) << "ray " << i;

@@ -153,7 +153,9 @@ TEST(Rebase, TinyTriangleSeenFromAfarIsHitWhereTheExactLineCrossesIt) {
 
 /// Walking along a re-based ray by raising tmin to the next float after each hit (how counting and
 /// all-hits queries work) meets each surface once: a closed icosphere seen from 2 to 10^5 radii
-/// away, lines through its inside, exactly two hits for every structure.
+/// away, lines through its inside, exactly two hits for every structure. Such a walk steps along the
+/// traversal's t, so refinement is off (a refined t can lie below it: docs/queries.md, "Precision of
+/// t"); the Tracer's own walks (count_hits, list_hits) do the same internally.
 TEST(Rebase, WalkingAlongAFarRayMeetsEachSurfaceOnce) {
   const Scene s = make_icosphere(Vec3f(0.f), 1.f, 3);
   Pcg32 rng(17);
@@ -168,6 +170,7 @@ TEST(Rebase, WalkingAlongAFarRayMeetsEachSurfaceOnce) {
                          AccelKind::Cwbvh}) {
     TraceOptions opt;
     opt.accel = kind;
+    opt.refine_t = false;
     Tracer tracer(s, opt);
     std::vector<Ray> walk = rays;
     std::vector<int> count(rays.size(), 0);

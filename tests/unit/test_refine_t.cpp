@@ -177,7 +177,9 @@ TEST(RefineT, StaysInsideTheRayInterval) {
   // a ray whose tmin sits at the hit: the refined t never leaves [tmin, tmax]
   const PackedPrim p = pack_triangle(Vec3f(39.f, -1.f, -1.f), Vec3f(39.f, 1.f, -1.f), Vec3f(39.f, 0.f, 1.f), 0);
   Ray r{Vec3f(38.999f, 0.f, 0.f), 0.f, Vec3f(1.f, 0.f, 0.f), 0.f};
-  const double exact = plane_hit_t(p, r);
+  bool inside = false;
+  const double exact = plane_hit_t(p, r, &inside);
+  EXPECT_TRUE(inside);
   r.tmin = r.tmax = float(exact) * 1.001f;  // an interval just past the plane
   const RefineView v{&p, nullptr, 1};
   Hit h{r.tmin, 0, 0.f, 0.f};

@@ -57,6 +57,7 @@ TEST(Tracer, CpuClosestAndAnyHitMatchDirectLoop) {
   for (TriangleAlgo algo : {TriangleAlgo::Lecture, TriangleAlgo::MollerTrumbore, TriangleAlgo::Watertight}) {
     TraceOptions opt;
     opt.triangle = algo;
+    opt.refine_t = false;  // the traversal's own t, as the loop computes it (refinement: test_refine_t.cpp)
     Tracer tracer(s, opt);
     std::vector<Hit> hits(rays.size());
     std::vector<uint8_t> occ(rays.size());
