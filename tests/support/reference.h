@@ -28,8 +28,11 @@ Answers answers(Tracer& tracer, const std::vector<Ray>& rays);
 /// Brute force's answers (the default TraceOptions but for `device`): the reference.
 Answers brute_force_reference(const Scene& scene, const std::vector<Ray>& rays, DeviceKind device = DeviceKind::Cpu);
 
-/// Closest-hit agreement: same primitive unless the two hits lie within 1e-6 relative of each
-/// other; t within 1e-5 relative; misses agree exactly.
+/// Closest-hit agreement: misses agree exactly; hits lie within 1e-5 relative of each other in t,
+/// and are of the same primitive unless they tie (a ray through an edge or vertex neighbours share,
+/// where structures may pick either). Ties are held to the same t tolerance: with
+/// TraceOptions::refine_t, the hit whose exact point lies in its triangle gets the exact t and its
+/// neighbour keeps the traversal's, which differ by the traversal's error.
 bool same_closest_hit(const Hit& a, const Hit& ref);
 
 /// How many answers differ from the reference, and the first differing closest hit in words.
