@@ -103,6 +103,10 @@ class RaycastingScene:
         open3d.t.geometry.TriangleMesh, open3d.geometry.TriangleMesh or trimesh.Trimesh); returns its geometry id."""
     def add_spheres(self, centers: ArrayLike, radii: ArrayLike | float) -> int:
         """Adds spheres (float32 (N, 3) centres, float32 (N,) radii or one number); returns their geometry id."""
+    def update_vertices(self, geometry_id: int, vertices: ArrayLike) -> dict[str, bool | float]:
+        """Moves a triangle geometry's vertices (float32 (N, 3), N as added): the structure is refit (bvh,
+        bvh-stackless, cwbvh) or rebuilt. Returns refit, rebuilt, sah_cost_build, sah_cost_refit, refit_ms,
+        rebuild_ms (docs/queries.md, "Moving geometry")."""
     def cast_rays(
         self,
         rays: ArrayLike,
