@@ -343,6 +343,7 @@ int run_bench(const BenchOptions& o) {
       opt.build.threads = o.threads;
       opt.build.bvh_builder = builder;
       opt.threads = o.threads;
+      opt.refine_t = o.refine_t;
       if (device == DeviceKind::Cpu && accel == AccelKind::Bvh && kernel != TraceKernel::Wavefront)
         opt.cpu_traversal = cpu_traversal;
       const auto t_build = Clock::now();
@@ -410,6 +411,7 @@ int run_bench(const BenchOptions& o) {
         rec["ray_kind"] = kind_name(kind);
         rec["variant"] = device == DeviceKind::Cpu ? "cpu-threads" : (accel == AccelKind::Brute ? to_string(mapping) : to_string(kernel));
         rec["kernel_variant"] = accel == AccelKind::Brute ? to_string(mapping) : to_string(kernel);
+        rec["refine_t"] = o.refine_t;
         rec["triangle_test"] = to_string(opt.triangle);
         rec["ray_order"] = tiled ? "tiles" : "rows";
         rec["device"] = to_string(device);
@@ -549,6 +551,8 @@ Command add_bench_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--points", bo->points, "Query points of the closest-point kind")->capture_default_str()->check(number_in(1, 1e9));
   cmd->add_option("--device", bo->device, "cuda or cpu")->capture_default_str();
+  cmd->add_flag("!--no-refine-t", bo->refine_t,
+                "Ray kinds: return the traversal's t, without the refinement from the triangle's plane (TraceOptions::refine_t)");
   cmd->add_option("--cpu-traversal", bo->cpu_traversal,
                   "CPU traversal of bvh: auto (8-wide SIMD, widest instruction set), scalar (the reference), "
                   "portable, avx2")

@@ -18,6 +18,7 @@ struct BenchOptions {
   /// TraceOptions::image_width) or `rows` (ray i on thread i); other kinds are not images: rows
   std::string ray_orders = "tiles";
   std::string cpu_traversal = "auto";  ///< CPU traversal of bvh (CpuTraversal)
+  bool refine_t = true;  ///< TraceOptions::refine_t of the ray kinds (--no-refine-t: the traversal's t)
   /// comma-separated query kinds: rays (the ray kinds above, on every structure) and/or
   /// closest-point (PointQueries on points near and around the surface, docs/queries.md) and/or
   /// refit (Tracer::update_vertices of the scene under a wobble, on every structure and builder)

@@ -36,8 +36,11 @@ struct RefineView {
   uint32_t num_prims = 0;
 };
 
-/// Largest absolute component.
-CT_HDI float max_abs_component(Vec3f v) { return fmaxf(fabsf(v.x), fmaxf(fabsf(v.y), fabsf(v.z))); }
+/// The larger of two finite floats (a plain comparison: fmaxf's NaN rules make it a library call on the host).
+CT_HDI float refine_larger(float a, float b) { return a > b ? a : b; }
+
+/// Largest absolute component of a finite vector.
+CT_HDI float max_abs_component(Vec3f v) { return refine_larger(fabsf(v.x), refine_larger(fabsf(v.y), fabsf(v.z))); }
 
 /// The ray's intersection with the plane of triangle p, solved in double (Cramer's rule, as
 /// Möller–Trumbore arranges it): returns t, and `inside` says whether the point lies in the
@@ -52,8 +55,8 @@ CT_HDI double plane_hit_t(const PackedPrim& p, const Ray& r, bool* inside) {
   const double det = e1x * px + e1y * py + e1z * pz;
   const double wx = double(r.org.x) - ax, wy = double(r.org.y) - ay, wz = double(r.org.z) - az;  // o − v0
   const double qx = wy * e1z - wz * e1y, qy = wz * e1x - wx * e1z, qz = wx * e1y - wy * e1x;   // (o − v0) × e1
-  const double u = (wx * px + wy * py + wz * pz) / det, v = (dx * qx + dy * qy + dz * qz) / det;
-  *inside = u >= 0.0 && v >= 0.0 && u + v <= 1.0;
+  const double u = wx * px + wy * py + wz * pz, v = dx * qx + dy * qy + dz * qz;  // times det
+  *inside = det > 0.0 ? u >= 0.0 && v >= 0.0 && u + v <= det : u <= 0.0 && v <= 0.0 && u + v >= det;
   return (e2x * qx + e2y * qy + e2z * qz) / det;
 }
 
@@ -71,10 +74,12 @@ CT_HDI void refine_hit_t(const RefineView& v, const Ray& ray, Hit& h) {
   bool inside = false;
   const double t = plane_hit_t(p, ray, &inside);
   if (!inside) return;  // the hit is at the rounding of an edge: the plane's point is another triangle's
-  const float m = fmaxf(fmaxf(max_abs_component(ray.org), max_abs_component(p.p0)), fmaxf(max_abs_component(p.p1), max_abs_component(p.p2)));
+  const float m = refine_larger(refine_larger(max_abs_component(ray.org), max_abs_component(p.p0)),
+                                refine_larger(max_abs_component(p.p1), max_abs_component(p.p2)));
   const double window = kRefineWindow * (double(fabsf(h.t)) + double(m) / double(max_abs_component(ray.dir)));
   if (!(fabs(t - double(h.t)) <= window)) return;  // grazing, degenerate or NaN: the traversal's t stands
-  h.t = fminf(fmaxf(float(t), ray.tmin), ray.tmax);
+  const float f = float(t);
+  h.t = f < ray.tmin ? ray.tmin : (f > ray.tmax ? ray.tmax : f);
 }
 
 }  // namespace cutrace

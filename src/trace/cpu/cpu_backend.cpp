@@ -39,13 +39,6 @@ class CpuBackend final : public Backend {
 
   void closest_hit(const Ray* rays, size_t n, Hit* hits, TraversalStats* stats, TraceTiming& timing) override {
     trace(false, rays, n, hits, nullptr, stats, timing);
-    if (!refine_t) return;
-    const auto t0 = std::chrono::steady_clock::now();
-    const RefineView view = refine_view();
-    parallel_for(n, kRefineGrain, opt_.threads, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) refine_hit_t(view, rays[i], hits[i]);
-    });
-    timing.trace_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   }
   void any_hit(const Ray* rays, size_t n, uint8_t* occ, TraversalStats* stats, TraceTiming& timing) override {
     trace(true, rays, n, nullptr, occ, stats, timing);
@@ -78,19 +71,40 @@ class CpuBackend final : public Backend {
   }
 
  private:
+  /// refine_hit_t over hits [b, e). The records a hit's t is refined from are cold (the wide
+  /// traversal reads its own copy of the vertices), so their slots and then the records are
+  /// prefetched for the whole range first: the misses overlap instead of queueing one per hit.
+  static void refine_hits(const RefineView& v, const Ray* rays, Hit* hits, size_t b, size_t e) {
+    if (v.slot_of_id)
+      for (size_t i = b; i < e; ++i)
+        if (hits[i].valid() && hits[i].prim < v.num_prims) __builtin_prefetch(v.slot_of_id + hits[i].prim);
+    for (size_t i = b; i < e; ++i)
+      if (hits[i].valid() && hits[i].prim < v.num_prims)
+        __builtin_prefetch(v.prims + (v.slot_of_id ? v.slot_of_id[hits[i].prim] : hits[i].prim));
+    for (size_t i = b; i < e; ++i) refine_hit_t(v, rays[i], hits[i]);
+  }
+
   void convert_wide() { wide_ = build_wide_bvh_cpu(built_.view_as<BvhView>(built_.blob.data()), built_.prims.data()); }
 
   [[noreturn]] static void host_only() {
     throw Error("the CPU backend takes host arrays; the *_device queries need the CUDA backend");
   }
 
-  /// The query over all cores: closest hit into `hits`, or any hit into `occ`.
+  /// The query over all cores: closest hit into `hits`, or any hit into `occ`. Closest hits are
+  /// refined (refine_t) chunk by chunk right after the chunk's traversal, while the hit triangles
+  /// are still in cache; the traversal loops themselves are untouched.
   void trace(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, TraversalStats* stats,
              TraceTiming& timing) {
     const auto t0 = std::chrono::steady_clock::now();
     const PackedPrim* prims = built_.prims.data();
+    const bool refine = refine_t && !any_hit;
+    const RefineView rview = refine_view();
+    auto refine_chunk = [&](size_t b, size_t e) {
+      if (refine) refine_hits(rview, rays, hits, b, e);
+    };
     if (opt_.kernel == TraceKernel::Wavefront && !stats) {
       trace_wavefront(any_hit, rays, n, hits, occ);
+      parallel_for(n, kRefineGrain, opt_.threads, refine_chunk);
       timing.trace_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       return;
     }
@@ -99,6 +113,7 @@ class CpuBackend final : public Backend {
       parallel_for(n, kRayGrain, opt_.threads, [&](size_t b, size_t e) {
         wide_trace(isa_, view, built_.rebase, any_hit, rays + b, e - b, any_hit ? nullptr : hits + b,
                    any_hit ? occ + b : nullptr, stats ? stats + b : nullptr);
+        refine_chunk(b, e);
       });
       timing.trace_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       return;
@@ -115,6 +130,7 @@ class CpuBackend final : public Backend {
             if (AnyHit) occ[i] = h.valid();
             else hits[i] = h;
           }
+          refine_chunk(b, e);
         });
       };
       auto with_flags = [&](auto algo_tag) {
