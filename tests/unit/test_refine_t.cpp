@@ -173,13 +173,27 @@ TEST(RefineT, WalkedAndListedHitsAreRefinedToo) {
   }
 }
 
+TEST(RefineT, NeighboursSharingAnEdgeAgreeOnIt) {
+  // two triangles folded along the edge x = 0, rays through the shared edge nearly along the second
+  // one's plane: each triangle's exact t is the edge crossing, whichever the traversal reports
+  const PackedPrim a = pack_triangle(Vec3f(0.f, -1.f, 0.f), Vec3f(0.f, 1.f, 0.f), Vec3f(-1.f, 0.f, 0.f), 0);
+  const PackedPrim b = pack_triangle(Vec3f(0.f, -1.f, 0.f), Vec3f(1.f, 0.f, 0.02f), Vec3f(0.f, 1.f, 0.f), 1);
+  Pcg32 rng(3);
+  for (int k = 0; k < 1000; ++k) {
+    const Vec3f on_edge(0.f, rng.next_float() - 0.5f, 0.f);
+    const Vec3f d = normalize(Vec3f(0.9f + 0.1f * rng.next_float(), rng.next_float() - 0.5f, -0.05f - 0.1f * rng.next_float()));
+    const Ray r{on_edge - d * 3.f, 0.f, d, INFINITY};
+    const double ta = exact_hit_t(a, r), tb = exact_hit_t(b, r);
+    EXPECT_NEAR(ta, tb, 1e-6 * ta) << "ray " << k;
+    EXPECT_NEAR(ta, 3.0, 1e-5) << "ray " << k;
+  }
+}
+
 TEST(RefineT, StaysInsideTheRayInterval) {
   // a ray whose tmin sits at the hit: the refined t never leaves [tmin, tmax]
   const PackedPrim p = pack_triangle(Vec3f(39.f, -1.f, -1.f), Vec3f(39.f, 1.f, -1.f), Vec3f(39.f, 0.f, 1.f), 0);
   Ray r{Vec3f(38.999f, 0.f, 0.f), 0.f, Vec3f(1.f, 0.f, 0.f), 0.f};
-  bool inside = false;
-  const double exact = plane_hit_t(p, r, &inside);
-  EXPECT_TRUE(inside);
+  const double exact = exact_hit_t(p, r);
   r.tmin = r.tmax = float(exact) * 1.001f;  // an interval just past the plane
   const RefineView v{&p, nullptr, 1};
   Hit h{r.tmin, 0, 0.f, 0.f};

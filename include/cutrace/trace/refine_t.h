@@ -5,19 +5,19 @@
 /// The watertight test (geometry/triangle.h) computes t from the vertices minus the ray origin in
 /// float, so a hit carries an absolute error of a few ulps of the *coordinates*: near the origin in
 /// an 80-unit scene, t ≈ 10⁻³ comes back off by up to ~5·10⁻⁵. Once the traversal has decided the
-/// hit (whether, and which triangle), t is recomputed as the intersection of the ray with the
-/// triangle's plane in double precision,
-///     o + t·d = v0 + u·(v1 − v0) + v·(v2 − v0)   (Cramer's rule),
-/// where the edge differences and the cross products of float inputs are (nearly) exact in double,
-/// so the one rounding to float leaves t within an ulp or two of the exact t. A hit whose exact
-/// point lies outside the triangle (the watertight test took it at the rounding of an edge or
-/// vertex, where a neighbour holds the point) keeps the traversal's t: that triangle's plane may
-/// meet the ray elsewhere, and neighbours must keep agreeing at their shared edges. Only t changes: the
-/// hit/miss decision, the primitive and (u, v) are the traversal's, so watertightness is kept; the
-/// refined t is clamped into the ray's [tmin, tmax]. A refined t farther from the traversal's than
-/// the traversal's own error can be (kRefineWindow of the coordinates' magnitude) is not taken: the
-/// ray then grazes the plane (a hit the watertight test found at the rounding of an edge, whose
-/// plane meets the ray somewhere else entirely), and the traversal's t is the answer. Spheres keep their t (their test already works
+/// hit (whether, and which triangle), t is solved again in double from the same float inputs (their
+/// differences and cross products are nearly exact in double) and rounded once, so t lands within
+/// an ulp or two of the exact t (exact_hit_t):
+///  - where the ray meets the triangle's plane, o + t·d = v0 + u·(v1 − v0) + v·(v2 − v0), when that
+///    point lies inside the triangle;
+///  - otherwise the watertight test took the hit at the rounding of an edge or vertex (a neighbour
+///    holds the exact point, and a grazing plane may meet the ray far away): the t where the ray
+///    passes closest to that edge or vertex, which is where it crosses the neighbour — so two
+///    triangles sharing the edge give the same t, whichever the traversal reports.
+/// Only t changes: the hit/miss decision, the primitive and (u, v) are the traversal's, so
+/// watertightness is kept. The refined t is clamped into the ray's [tmin, tmax], and not taken when
+/// it lies farther from the traversal's t than the traversal's own error can (kRefineWindow of the
+/// coordinates' magnitude: a degenerate triangle). Spheres keep their t (their test already works
 /// relative to the centre). The backends call refine_hit_t after the traversal, in a pass of its
 /// own (TraceOptions::refine_t); the traversal loops are untouched.
 
@@ -42,22 +42,48 @@ CT_HDI float refine_larger(float a, float b) { return a > b ? a : b; }
 /// Largest absolute component of a finite vector.
 CT_HDI float max_abs_component(Vec3f v) { return refine_larger(fabsf(v.x), refine_larger(fabsf(v.y), fabsf(v.z))); }
 
-/// The ray's intersection with the plane of triangle p, solved in double (Cramer's rule, as
-/// Möller–Trumbore arranges it): returns t, and `inside` says whether the point lies in the
-/// triangle (barycentrics ≥ 0, summing to ≤ 1). NaN or ±inf for a degenerate triangle or a ray
-/// parallel to its plane.
-CT_HDI double plane_hit_t(const PackedPrim& p, const Ray& r, bool* inside) {
-  const double ax = p.p0.x, ay = p.p0.y, az = p.p0.z;
-  const double e1x = double(p.p1.x) - ax, e1y = double(p.p1.y) - ay, e1z = double(p.p1.z) - az;
-  const double e2x = double(p.p2.x) - ax, e2y = double(p.p2.y) - ay, e2z = double(p.p2.z) - az;
-  const double dx = r.dir.x, dy = r.dir.y, dz = r.dir.z;
-  const double px = dy * e2z - dz * e2y, py = dz * e2x - dx * e2z, pz = dx * e2y - dy * e2x;  // d × e2
-  const double det = e1x * px + e1y * py + e1z * pz;
-  const double wx = double(r.org.x) - ax, wy = double(r.org.y) - ay, wz = double(r.org.z) - az;  // o − v0
-  const double qx = wy * e1z - wz * e1y, qy = wz * e1x - wx * e1z, qz = wx * e1y - wy * e1x;   // (o − v0) × e1
-  const double u = wx * px + wy * py + wz * pz, v = dx * qx + dy * qy + dz * qz;  // times det
-  *inside = det > 0.0 ? u >= 0.0 && v >= 0.0 && u + v <= det : u <= 0.0 && v <= 0.0 && u + v >= det;
-  return (e2x * qx + e2y * qy + e2z * qz) / det;
+/// t of the ray's point closest to the segment [a, b] (a point when a = b), in double.
+CT_HDI double ray_segment_t(const double* o, const double* d, const double* a, const double* b) {
+  const double v[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, w[3] = {a[0] - o[0], a[1] - o[1], a[2] - o[2]};
+  const double dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2], dv = d[0] * v[0] + d[1] * v[1] + d[2] * v[2];
+  const double vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2], dw = d[0] * w[0] + d[1] * w[1] + d[2] * w[2];
+  const double vw = v[0] * w[0] + v[1] * w[1] + v[2] * w[2];
+  const double den = dd * vv - dv * dv;  // minimises |a + s·v − (o + t·d)| over s in [0, 1]
+  double s = den > 0.0 ? (dv * dw - dd * vw) / den : 0.0;
+  s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);
+  return (dw + s * dv) / dd;
+}
+
+/// The exact t of triangle hit p of ray r, in double: where the ray meets the triangle's plane
+/// (Cramer's rule, arranged as Möller–Trumbore) when that point lies in the triangle; otherwise —
+/// the watertight test took the hit at the rounding of an edge or vertex, and the plane may meet
+/// the ray far from it — where the ray passes closest to the edge or vertex it went past, which
+/// is where it crosses the neighbour sharing that edge. NaN or ±inf for a degenerate triangle.
+CT_HDI double exact_hit_t(const PackedPrim& p, const Ray& r) {
+  const double v0[3] = {p.p0.x, p.p0.y, p.p0.z}, v1[3] = {p.p1.x, p.p1.y, p.p1.z}, v2[3] = {p.p2.x, p.p2.y, p.p2.z};
+  const double o[3] = {r.org.x, r.org.y, r.org.z}, d[3] = {r.dir.x, r.dir.y, r.dir.z};
+  const double e1x = v1[0] - v0[0], e1y = v1[1] - v0[1], e1z = v1[2] - v0[2];
+  const double e2x = v2[0] - v0[0], e2y = v2[1] - v0[1], e2z = v2[2] - v0[2];
+  const double px = d[1] * e2z - d[2] * e2y, py = d[2] * e2x - d[0] * e2z, pz = d[0] * e2y - d[1] * e2x;  // d × e2
+  double det = e1x * px + e1y * py + e1z * pz;
+  const double wx = o[0] - v0[0], wy = o[1] - v0[1], wz = o[2] - v0[2];                                  // o − v0
+  const double qx = wy * e1z - wz * e1y, qy = wz * e1x - wx * e1z, qz = wx * e1y - wy * e1x;              // (o − v0) × e1
+  const double t = (e2x * qx + e2y * qy + e2z * qz) / det;
+  // barycentric weights of v1, v2 and v0, times det, made positive inside
+  double u = wx * px + wy * py + wz * pz, v = d[0] * qx + d[1] * qy + d[2] * qz;
+  if (det < 0.0) {
+    u = -u;
+    v = -v;
+    det = -det;
+  }
+  const double w = det - u - v;
+  if (u >= 0.0 && v >= 0.0 && w >= 0.0) return t;
+  if (u < 0.0 && v < 0.0) return ray_segment_t(o, d, v0, v0);
+  if (u < 0.0 && w < 0.0) return ray_segment_t(o, d, v2, v2);
+  if (v < 0.0 && w < 0.0) return ray_segment_t(o, d, v1, v1);
+  if (u < 0.0) return ray_segment_t(o, d, v0, v2);
+  if (v < 0.0) return ray_segment_t(o, d, v0, v1);
+  return ray_segment_t(o, d, v1, v2);
 }
 
 /// Bound on the error of the traversal's t, relative to the magnitudes it is computed from (the
@@ -65,15 +91,13 @@ CT_HDI double plane_hit_t(const PackedPrim& p, const Ray& r, bool* inside) {
 /// few ulps at any angle but the most grazing.
 constexpr double kRefineWindow = 1.0 / 1024.0;
 
-/// Replaces the t of triangle hit h of `ray` (the ray as the caller gave it) by plane_hit_t,
+/// Replaces the t of triangle hit h of `ray` (the ray as the caller gave it) by exact_hit_t,
 /// clamped into [tmin, tmax]; misses, spheres and degenerate cases are left as they are.
 CT_HDI void refine_hit_t(const RefineView& v, const Ray& ray, Hit& h) {
   if (!h.valid() || h.prim >= v.num_prims) return;
   const PackedPrim& p = v.prims[v.slot_of_id ? v.slot_of_id[h.prim] : h.prim];
   if (p.kind != kPrimTriangle) return;
-  bool inside = false;
-  const double t = plane_hit_t(p, ray, &inside);
-  if (!inside) return;  // the hit is at the rounding of an edge: the plane's point is another triangle's
+  const double t = exact_hit_t(p, ray);
   const float m = refine_larger(refine_larger(max_abs_component(ray.org), max_abs_component(p.p0)),
                                 refine_larger(max_abs_component(p.p1), max_abs_component(p.p2)));
   const double window = kRefineWindow * (double(fabsf(h.t)) + double(m) / double(max_abs_component(ray.dir)));
