@@ -66,7 +66,7 @@ std::vector<Ray> make_rays(RayKind kind, const View& view, const Scene& scene, c
 }
 
 /// Compares hits of sampled rays with the CPU brute force. Returns the number of disagreements
-/// (hits of t within 1e-5 relative agree, of the same primitive or of a tying neighbour).
+/// (hits agree within 1e-5 relative in t, or 1e-4 for a tie another primitive won).
 size_t validate(const Scene& scene, const TraceOptions& opt, const std::vector<Ray>& rays, bool any_hit,
                 const std::vector<Hit>& hits, const std::vector<uint8_t>& occ, size_t samples, size_t* checked) {
   std::vector<Ray> sample_rays;
@@ -92,9 +92,10 @@ size_t validate(const Scene& scene, const TraceOptions& opt, const std::vector<R
     for (size_t k = 0; k < n; ++k) {
       const Hit& g = hits[idx[k]];
       const Hit& c = r[k];
-      // a tie (another primitive at the same t: a shared edge or vertex) is held to the same t
-      // tolerance: with refine_t the two hits' t differ by the traversal's error (tests/support/reference.h)
-      const bool ok = !c.valid() || !g.valid() ? g.prim == c.prim : std::fabs(g.t - c.t) <= 1e-5f * c.t;
+      // another primitive within 1e-4 is a tie broken differently (a shared edge, a grazing ray): with
+      // refine_t each carries its own triangle's exact t (tests/support/reference.h, same_closest_hit)
+      const bool ok = !c.valid() || !g.valid() ? g.prim == c.prim
+                                               : std::fabs(g.t - c.t) <= (g.prim == c.prim ? 1e-5f : 1e-4f) * c.t;
       bad += !ok;
     }
   }

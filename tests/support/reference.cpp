@@ -30,7 +30,7 @@ Answers brute_force_reference(const Scene& scene, const std::vector<Ray>& rays, 
 bool same_closest_hit(const Hit& a, const Hit& ref) {
   if (!a.valid() || !ref.valid()) return a.prim == ref.prim;
   const float tol = std::max(std::fabs(ref.t), 1e-30f);
-  return std::fabs(a.t - ref.t) <= 1e-5f * tol;
+  return std::fabs(a.t - ref.t) <= (a.prim == ref.prim ? 1e-5f : 1e-4f) * tol;
 }
 
 Mismatches count_mismatches(const std::vector<Hit>& got, const std::vector<Hit>& ref, const std::vector<Ray>& rays) {

@@ -28,11 +28,12 @@ Answers answers(Tracer& tracer, const std::vector<Ray>& rays);
 /// Brute force's answers (the default TraceOptions but for `device`): the reference.
 Answers brute_force_reference(const Scene& scene, const std::vector<Ray>& rays, DeviceKind device = DeviceKind::Cpu);
 
-/// Closest-hit agreement: misses agree exactly; hits lie within 1e-5 relative of each other in t,
-/// and are of the same primitive unless they tie (a ray through an edge or vertex neighbours share,
-/// where structures may pick either). Ties are held to the same t tolerance: with
-/// TraceOptions::refine_t, the hit whose exact point lies in its triangle gets the exact t and its
-/// neighbour keeps the traversal's, which differ by the traversal's error.
+/// Closest-hit agreement: misses agree exactly; hits of the same primitive lie within 1e-5
+/// relative in t; hits of different primitives are a tie the structures broke differently (a ray
+/// through an edge or vertex neighbours share, or grazing a curved surface, meeting two triangles
+/// within the traversal's error of each other) when within 1e-4 relative: with
+/// TraceOptions::refine_t each carries its own triangle's exact t, and for a grazing ray those
+/// differ by up to the traversal's error, which grows as the ray nears the surface's plane.
 bool same_closest_hit(const Hit& a, const Hit& ref);
 
 /// How many answers differ from the reference, and the first differing closest hit in words.
