@@ -72,6 +72,13 @@ struct TraceOptions {
   /// Instanced scenes: the mask of every ray whose call gives no per-ray masks (InstanceArrays);
   /// a ray sees an instance when ray mask & Instance::mask ≠ 0 (as Embree's and OptiX's masks).
   uint32_t ray_mask = 0xFFFFFFFFu;
+  /// Refine the t of every returned hit (closest hits, listed hits) from the hit triangle's plane
+  /// in double precision (trace/refine_t.h), so t carries the error of t rather than of the
+  /// coordinates. Only t changes, never hit or miss or the primitive. docs/queries.md.
+  bool refine_t = true;
+  /// Tracer::update_vertices: a refit structure is rebuilt when its SAH cost after the refit
+  /// exceeds this multiple of its cost at the last build (≥ 1; infinity: never rebuild).
+  double rebuild_ratio = 1.5;
 };
 
 const char* to_string(DeviceKind d);
@@ -132,6 +139,16 @@ struct KernelInfo {
   int active_blocks_per_sm = 0; ///< resident blocks per SM at that block size
   int active_warps_per_sm = 0;
   int max_warps_per_sm = 0;     ///< the SM's limit: occupancy = active / max
+};
+
+/// What the last Tracer::update_vertices did.
+struct UpdateStats {
+  bool refit = false;    ///< the boxes were refit over the structure's topology (bvh, bvh-stackless, cwbvh)
+  bool rebuilt = false;  ///< the structure was built anew: another kind, or the SAH cost past rebuild_ratio
+  double sah_cost_build = -1.0;  ///< SAH cost at the last build before this update (< 0: not applicable)
+  double sah_cost_refit = -1.0;  ///< SAH cost after the refit (< 0: no refit)
+  double refit_ms = 0.0;    ///< the refit: its kernels (CUDA events) on the GPU, host time on the CPU
+  double rebuild_ms = 0.0;  ///< the rebuild (host time, uploads included)
 };
 
 /// Per-call options of the multi-hit queries.
@@ -229,6 +246,14 @@ class Tracer {
                                     void* stream = nullptr);
   void any_hit_instances_device(const Ray* d_rays, size_t n, uint8_t* d_occluded, const InstanceArrays& arrays,
                                 void* stream = nullptr);
+  /// Moves the scene's vertices: `positions` (count entries) replaces Scene::positions; the
+  /// triangles' vertex indices and the spheres stay. bvh, bvh-stackless and cwbvh are refit
+  /// (builders/refit.h; on the GPU for bvh and bvh-stackless) and rebuilt when the SAH cost after
+  /// the refit exceeds opt.rebuild_ratio × the cost at build; other structures are rebuilt.
+  /// Throws cutrace::Error, changing nothing, when count is not the scene's vertex count, a position
+  /// is not finite, or the Tracer was made from a structure rather than a Scene.
+  const UpdateStats& update_vertices(const Vec3f* positions, size_t count);
+  const UpdateStats& last_update() const { return update_; }
 
   const TraceOptions& options() const { return opt_; }
   /// Sets TraceOptions::image_width for the next queries (0: rays in the order given).
@@ -251,6 +276,12 @@ class Tracer {
   Walker& walker();
   void trace_instances(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, const InstanceArrays& arrays,
                        TraversalStats* stats, bool on_device, void* stream);
+  std::unique_ptr<Scene> geometry_;  ///< positions, indices, spheres of the scene (update_vertices)
+  double build_sah_cost_ = -1.0;     ///< SAH cost at the last build
+  UpdateStats update_;
+  Walker& walker();
+  /// Builds opt_.accel over `prims` (id order) on the backend's device: the backend anew.
+  void build(std::vector<PackedPrim> prims);
 };
 
 }  // namespace cutrace

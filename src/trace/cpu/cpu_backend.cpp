@@ -3,6 +3,7 @@
 #include <chrono>
 #include <vector>
 
+#include "builders/accel_refit.h"
 #include "builders/bvh_wide_cpu_builder.h"
 #include "trace/cpu/wide_kernels.h"
 
@@ -15,17 +16,19 @@
 namespace cutrace {
 namespace {
 
+constexpr size_t kRefineGrain = 4096;  // hits per work item of the refinement pass
 constexpr size_t kRayGrain = 64;  // rays per work item: small enough to balance, large enough to amortize
 
 class CpuBackend final : public Backend {
  public:
-  CpuBackend(BuiltAccel built, const TraceOptions& opt) : opt_(opt), built_(std::move(built)) {
+  CpuBackend(BuiltAccel built, const TraceOptions& opt)
+      : opt_(opt), built_(std::move(built)), slot_of_id_(slots_of_ids(built_.prims)) {
     const bool wide = built_.kind == AccelKind::Bvh && opt.cpu_traversal != CpuTraversal::Scalar &&
                       opt.kernel != TraceKernel::Wavefront;
     if (!wide) return;
     isa_ = resolve_cpu_isa(opt.cpu_traversal);
     const auto t0 = std::chrono::steady_clock::now();
-    wide_ = build_wide_bvh_cpu(built_.view_as<BvhView>(built_.blob.data()), built_.prims.data());
+    convert_wide();
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     built_.stats.build_ms += ms;
     built_.stats.details += std::string(built_.stats.details.empty() ? "" : "; ") + "CPU traversal: 8-wide " +
@@ -50,18 +53,58 @@ class CpuBackend final : public Backend {
   KernelInfo kernel_info(bool) const override { return KernelInfo{}; }
   void set_image_width(uint32_t) override {}  // CPU workers take contiguous chunks either way
 
+  RefineView refine_view() const override {
+    return {built_.prims.data(), slot_of_id_.empty() ? nullptr : slot_of_id_.data(), uint32_t(built_.prims.size())};
+  }
+
+  /// The host refit (builders/accel_refit.h); the wide layout is converted again from the refit
+  /// binary tree (its collapse depends on the boxes).
+  bool refit(const std::vector<PackedPrim>& by_id, RefitReport& report) override {
+    if (!refits(built_.kind)) return false;
+    if (!topology_) topology_ = std::make_unique<RefitTopology>(refit_topology(built_));
+    if (!topology_->complete) return false;
+    const auto t0 = std::chrono::steady_clock::now();
+    report.sah_cost = refit_accel(built_, *topology_, by_id, opt_.threads);
+    if (use_wide_) convert_wide();
+    report.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    return true;
+  }
+
  private:
+  /// refine_hit_t over hits [b, e). The records a hit's t is refined from are cold (the wide
+  /// traversal reads its own copy of the vertices), so their slots and then the records are
+  /// prefetched for the whole range first: the misses overlap instead of queueing one per hit.
+  static void refine_hits(const RefineView& v, const Ray* rays, Hit* hits, size_t b, size_t e) {
+    if (v.slot_of_id)
+      for (size_t i = b; i < e; ++i)
+        if (hits[i].valid() && hits[i].prim < v.num_prims) __builtin_prefetch(v.slot_of_id + hits[i].prim);
+    for (size_t i = b; i < e; ++i)
+      if (hits[i].valid() && hits[i].prim < v.num_prims)
+        __builtin_prefetch(v.prims + (v.slot_of_id ? v.slot_of_id[hits[i].prim] : hits[i].prim));
+    for (size_t i = b; i < e; ++i) refine_hit_t(v, rays[i], hits[i]);
+  }
+
+  void convert_wide() { wide_ = build_wide_bvh_cpu(built_.view_as<BvhView>(built_.blob.data()), built_.prims.data()); }
+
   [[noreturn]] static void host_only() {
     throw Error("the CPU backend takes host arrays; the *_device queries need the CUDA backend");
   }
 
-  /// The query over all cores: closest hit into `hits`, or any hit into `occ`.
+  /// The query over all cores: closest hit into `hits`, or any hit into `occ`. Closest hits are
+  /// refined (refine_t) chunk by chunk right after the chunk's traversal, while the hit triangles
+  /// are still in cache; the traversal loops themselves are untouched.
   void trace(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, TraversalStats* stats,
              TraceTiming& timing) {
     const auto t0 = std::chrono::steady_clock::now();
     const PackedPrim* prims = built_.prims.data();
+    const bool refine = refine_t && !any_hit;
+    const RefineView rview = refine_view();
+    auto refine_chunk = [&](size_t b, size_t e) {
+      if (refine) refine_hits(rview, rays, hits, b, e);
+    };
     if (opt_.kernel == TraceKernel::Wavefront && !stats) {
       trace_wavefront(any_hit, rays, n, hits, occ);
+      parallel_for(n, kRefineGrain, opt_.threads, refine_chunk);
       timing.trace_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       return;
     }
@@ -70,6 +113,7 @@ class CpuBackend final : public Backend {
       parallel_for(n, kRayGrain, opt_.threads, [&](size_t b, size_t e) {
         wide_trace(isa_, view, built_.rebase, any_hit, rays + b, e - b, any_hit ? nullptr : hits + b,
                    any_hit ? occ + b : nullptr, stats ? stats + b : nullptr);
+        refine_chunk(b, e);
       });
       timing.trace_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       return;
@@ -86,6 +130,7 @@ class CpuBackend final : public Backend {
             if (AnyHit) occ[i] = h.valid();
             else hits[i] = h;
           }
+          refine_chunk(b, e);
         });
       };
       auto with_flags = [&](auto algo_tag) {
@@ -166,6 +211,8 @@ class CpuBackend final : public Backend {
 
   TraceOptions opt_;
   BuiltAccel built_;
+  std::vector<uint32_t> slot_of_id_;  ///< refine_view: id → slot (empty: the same)
+  std::unique_ptr<RefitTopology> topology_;  ///< made on the first refit
   bool use_wide_ = false;
   CpuIsa isa_ = CpuIsa::Portable;
   WideBvhCpu wide_;

@@ -63,6 +63,10 @@ class CpuInstancesBackend final : public Backend {
   }
   void closest_hit_device(const Ray*, size_t, Hit*, TraversalStats*, void*, TraceTiming&) override { host_only(); }
   void any_hit_device(const Ray*, size_t, uint8_t*, TraversalStats*, void*, TraceTiming&) override { host_only(); }
+  /// Instanced scenes are not refit (Tracer::update_vertices refuses them) and their t is the
+  /// traversal's (no refinement through the instance transforms yet: docs/instancing.md).
+  bool refit(const std::vector<PackedPrim>&, RefitReport&) override { return false; }
+  RefineView refine_view() const override { return {}; }
   size_t accel_bytes() const override {
     size_t b = built_.bytes();
     for (const WideBvhCpu& w : wide_) b += w.bytes();

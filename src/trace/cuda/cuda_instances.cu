@@ -74,6 +74,10 @@ class CudaInstancesBackend final : public Backend {
                       TraceTiming& timing) override {
     trace_instances({true, d_rays, n, nullptr, opt_.ray_mask, nullptr, nullptr, d_occ, d_stats, true, stream}, timing);
   }
+  /// Instanced scenes are not refit (Tracer::update_vertices refuses them) and their t is the
+  /// traversal's (no refinement through the instance transforms yet: docs/instancing.md).
+  bool refit(const std::vector<PackedPrim>&, RefitReport&) override { return false; }
+  RefineView refine_view() const override { return {}; }
   size_t accel_bytes() const override {
     size_t b = top_.bytes() + records_.bytes() + mesh_views_.bytes();
     for (size_t m = 0; m < prims_.size(); ++m) b += prims_[m].bytes() + blobs_[m].bytes();
