@@ -279,7 +279,6 @@ class Tracer {
   std::unique_ptr<Scene> geometry_;  ///< positions, indices, spheres of the scene (update_vertices)
   double build_sah_cost_ = -1.0;     ///< SAH cost at the last build
   UpdateStats update_;
-  Walker& walker();
   /// Builds opt_.accel over `prims` (id order) on the backend's device: the backend anew.
   void build(std::vector<PackedPrim> prims);
 };
