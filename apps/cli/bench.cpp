@@ -310,13 +310,16 @@ int run_bench(const BenchOptions& o) {
         tracer.set_image_width(tiled ? o.width : 0);
         std::vector<Hit> hits(any ? 0 : rays.size());
         std::vector<uint8_t> occ(any ? rays.size() : 0);
+        std::vector<double> ms, cpu_ms;  // wall time of the trace, CPU time of the call
         auto once = [&] {
+          const double c0 = process_cpu_ms();
           if (any) tracer.any_hit(rays.data(), rays.size(), occ.data());
           else tracer.closest_hit(rays.data(), rays.size(), hits.data());
+          cpu_ms.push_back(process_cpu_ms() - c0);
           return tracer.last_timing().trace_ms;
         };
         for (int w = 0; w < o.warmup; ++w) once();
-        std::vector<double> ms;
+        cpu_ms.clear();
         for (int r = 0; r < o.runs; ++r) ms.push_back(once());
         if (kind == RayKind::Primary && primary_hits.empty()) primary_hits = hits;
         size_t checked = 0;
@@ -363,6 +366,11 @@ int run_bench(const BenchOptions& o) {
         rec["ms_min"] = *std::min_element(ms.begin(), ms.end());
         rec["ms_max"] = *std::max_element(ms.begin(), ms.end());
         rec["mrays_per_s"] = bad == 0 ? nlohmann::json(rays.size() / (med * 1e3)) : nlohmann::json(nullptr);
+        // CPU time of the process per run (all threads): with --threads 1 on shared cores, the
+        // rate that waiting for a core does not lower
+        const double cpu_med = median(cpu_ms);
+        rec["cpu_ms_median"] = cpu_med;
+        rec["cpu_mrays_per_s"] = bad == 0 && cpu_med > 0 ? nlohmann::json(rays.size() / (cpu_med * 1e3)) : nlohmann::json(nullptr);
         rec["build_ms"] = build_ms;
         rec["build_on_gpu"] = device == DeviceKind::Cuda && builder != BvhBuilder::Sah;
         rec["setup_ms"] = setup_ms;  // the Tracer's construction: build, uploads, copies

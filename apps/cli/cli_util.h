@@ -26,6 +26,15 @@ inline std::string utc_now() {
   return buf;
 }
 
+/// CPU time this process has used so far, in milliseconds (all its threads). Beside the wall
+/// time of a timed run, it shows what the run cost where other programs share the cores: on a
+/// loaded machine a single-threaded run's wall time grows with the waiting, its CPU time does not.
+inline double process_cpu_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return double(ts.tv_sec) * 1e3 + double(ts.tv_nsec) * 1e-6;
+}
+
 /// Median of `v` (mean of the two middle values for an even count); v must not be empty.
 inline double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());

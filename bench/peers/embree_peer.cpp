@@ -412,9 +412,13 @@ int run(Options o) {
       const Query q{built.scene, coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT,
                     o.any_hit, rays.data(), hits.data(), occ.data()};
       for (int w = 0; w < o.warmup; ++w) trace_all(api.api, q, n, o.grain, threads);
-      std::vector<double> ms;
-      for (int r = 0; r < o.runs; ++r) ms.push_back(trace_all(api.api, q, n, o.grain, threads));
-      const double med = median(ms);
+      std::vector<double> ms, cpu_ms;  // wall time, and CPU time of the process (cutrace bench's cpu_ms_median)
+      for (int r = 0; r < o.runs; ++r) {
+        const double c0 = process_cpu_ms();
+        ms.push_back(trace_all(api.api, q, n, o.grain, threads));
+        cpu_ms.push_back(process_cpu_ms() - c0);
+      }
+      const double med = median(ms), cpu_med = median(cpu_ms);
       uint64_t nhit = 0;
       double sum_t = 0.0;
       for (size_t i = 0; i < n; ++i) {
@@ -465,6 +469,8 @@ int run(Options o) {
       rec["ms_min"] = *std::min_element(ms.begin(), ms.end());
       rec["ms_max"] = *std::max_element(ms.begin(), ms.end());
       rec["mrays_per_s"] = ok && med > 0 ? nlohmann::json(double(n) / (med * 1e3)) : nlohmann::json(nullptr);
+      rec["cpu_ms_median"] = cpu_med;
+      rec["cpu_mrays_per_s"] = ok && cpu_med > 0 ? nlohmann::json(double(n) / (cpu_med * 1e3)) : nlohmann::json(nullptr);
       rec["build_ms"] = built.build_ms;
       rec["load_ms"] = load_ms;
       rec["accel_bytes"] = built.bytes;  // Embree's memory monitor: geometry buffers + BVH, held after the build
