@@ -31,6 +31,25 @@ struct TempNode {
   uint32_t first = 0, count = 0; // primitive range (leaf, count > 0)
 };
 
+/// Bounds grown by a box or a point, as Aabb::extend but without its fminf/fmaxf library calls,
+/// which GCC does not inline on the host (they were most of the binning's time): `acc` is never
+/// NaN, and a NaN coordinate of the argument (an empty primitive's centroid) leaves it as it is,
+/// as fminf/fmaxf do; the result is the same bounds.
+inline float min_into(float acc, float x) { return x < acc ? x : acc; }
+inline float max_into(float acc, float x) { return x > acc ? x : acc; }
+inline void grow(Aabb& acc, const Vec3f& p) {
+  for (int a = 0; a < 3; ++a) {
+    acc.lo[a] = min_into(acc.lo[a], p[a]);
+    acc.hi[a] = max_into(acc.hi[a], p[a]);
+  }
+}
+inline void grow(Aabb& acc, const Aabb& b) {
+  for (int a = 0; a < 3; ++a) {
+    acc.lo[a] = min_into(acc.lo[a], b.lo[a]);
+    acc.hi[a] = max_into(acc.hi[a], b.hi[a]);
+  }
+}
+
 /// A primitive as the build reads it: box, centroid and input index side by side, partitioned in
 /// place, so every pass over a node's range reads memory in order (no indirection through order[]).
 struct PrimRef {
@@ -75,7 +94,7 @@ struct Builder {
     void merge(const Bins& o) {
       for (int a = 0; a < 3; ++a)
         for (int b = 0; b < kBins; ++b) {
-          box[a][b].extend(o.box[a][b]);
+          grow(box[a][b], o.box[a][b]);
           count[a][b] += o.count[a][b];
         }
     }
@@ -86,7 +105,7 @@ struct Builder {
       for (int axis = 0; axis < 3; ++axis) {
         if (!(scale[axis] > 0.f)) continue;
         const int b = bin_of(p.centroid[axis], cbox.lo[axis], scale[axis]);
-        out.box[axis][b].extend(p.box);
+        grow(out.box[axis][b], p.box);
         ++out.count[axis][b];
       }
     }
@@ -116,8 +135,8 @@ struct Builder {
   struct Bounds {
     Aabb box, cbox;
     void merge(const Bounds& o) {
-      box.extend(o.box);
-      cbox.extend(o.cbox);
+      grow(box, o.box);
+      grow(cbox, o.cbox);
     }
   };
 
@@ -138,7 +157,7 @@ struct Builder {
       Aabb acc;
       uint32_t cnt = 0;
       for (int b = kBins - 1; b > 0; --b) {  // sweep from the right
-        acc.extend(bin_box[b]);
+        grow(acc, bin_box[b]);
         cnt += bin_count[b];
         right_area[b] = acc.area();
         right_count[b] = cnt;
@@ -146,7 +165,7 @@ struct Builder {
       acc = Aabb();
       cnt = 0;
       for (int b = 0; b < kBins - 1; ++b) {  // and from the left
-        acc.extend(bin_box[b]);
+        grow(acc, bin_box[b]);
         cnt += bin_count[b];
         if (cnt == 0 || right_count[b + 1] == 0) continue;
         const float cost = acc.area() * cnt + right_area[b + 1] * right_count[b + 1];
@@ -166,8 +185,8 @@ struct Builder {
     while (depth > d && !max_depth.compare_exchange_weak(d, depth)) {}
     const Bounds bounds = reduce_range<Bounds>(begin, end, [&](uint32_t b, uint32_t e, Bounds& out) {
       for (uint32_t i = b; i < e; ++i) {
-        out.box.extend(refs[i].box);
-        out.cbox.extend(refs[i].centroid);
+        grow(out.box, refs[i].box);
+        grow(out.cbox, refs[i].centroid);
       }
     });
     const Aabb box = bounds.box, cbox = bounds.cbox;

@@ -39,7 +39,9 @@ struct Collapser {
       }
     }
     out.leaves.push_back(l);
-    return uint32_t(out.leaves.size() - 1) | kWideLeafBit;
+    const uint32_t index = uint32_t(out.leaves.size() - 1);
+    if (index > kWideLeafIndexMask) throw Error("wide BVH: more than 2^28 leaves");
+    return wide_leaf_ref(index, l.block_begin, l.block_count);
   }
 
   /// Emits the wide node of binary inner node `b` and its subtree; returns its reference.

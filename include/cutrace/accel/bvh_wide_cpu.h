@@ -18,6 +18,11 @@
 /// exactly the floats of the PackedPrims (nothing is precomputed from them, so the vector watertight
 /// test evaluates the very expressions of geometry/triangle.h lane by lane and returns its results
 /// bit for bit). A leaf holding a sphere has no blocks and is tested primitive by primitive.
+///
+/// A child reference to a leaf of triangles names its blocks itself (first block and count, see
+/// wide_leaf_ref), so the traversal goes from the node straight to the blocks without reading a
+/// WideLeaf record first (one dependent memory access less per leaf, as Embree's encoded leaf
+/// pointers); other leaves' references name their WideLeaf.
 
 #include <cstdint>
 
@@ -27,7 +32,10 @@ namespace cutrace {
 
 constexpr int kWideWidth = 8;                 ///< children per node
 constexpr int kTriBlockWidth = 4;             ///< triangles per block
-constexpr uint32_t kWideLeafBit = 1u << 31;   ///< child reference: leaf index | kWideLeafBit
+constexpr uint32_t kWideLeafBit = 1u << 31;   ///< child reference of a leaf: kWideLeafBit | ... (wide_leaf_ref)
+constexpr int kWideBlockCountShift = 28;      ///< leaf reference bits 28..30: its block count (0: a WideLeaf index)
+constexpr uint32_t kWideMaxRefBlocks = 7;     ///< most blocks a leaf reference names itself
+constexpr uint32_t kWideLeafIndexMask = (1u << kWideBlockCountShift) - 1;  ///< bits 0..27: first block or WideLeaf index
 constexpr uint32_t kWideNone = 0xFFFFFFFFu;   ///< child reference of an unused slot (empty box)
 constexpr uint32_t kWideMaxDepth = 64;        ///< never deeper than the binary tree (≤ kBvhMaxDepth)
 
@@ -53,6 +61,15 @@ struct WideLeaf {
   uint32_t prim_begin, prim_count;
   uint32_t block_begin, block_count;
 };
+
+/// The reference of a leaf: its blocks [first_block, first_block + blocks) when 1 ≤ blocks ≤
+/// kWideMaxRefBlocks and first_block fits 28 bits, else (blocks = 0: spheres among its primitives, or
+/// a block range too large) the index of its WideLeaf record.
+constexpr uint32_t wide_leaf_ref(uint32_t leaf_index, uint32_t first_block, uint32_t blocks) {
+  return blocks >= 1 && blocks <= kWideMaxRefBlocks && first_block <= kWideLeafIndexMask
+             ? kWideLeafBit | (blocks << kWideBlockCountShift) | first_block
+             : kWideLeafBit | leaf_index;
+}
 
 /// Four triangles: v[vertex][axis][lane], the PackedPrims' vertices; id[lane] their primitive ids,
 /// kInvalidId in unused lanes (whose vertices are 0).

@@ -110,26 +110,13 @@ CT_WIDE_INLINE unsigned hit_block(const TriBlock& b, const RayLanes& r, float tm
   return lanes4(ok) & valid;
 }
 
-/// Tests leaf `l`, shrinking `hit` (hit_is_closer); true when something was hit.
+/// Tests blocks [first, first + count), shrinking `hit` (hit_is_closer); true when something was hit.
 template <bool AnyHit, bool Stats>
-CT_WIDE_INLINE bool test_leaf(const WideBvhView& v, const WideLeaf& l, const RayLanes& r, const Ray& ray, Hit& hit,
-                              TraversalStats& st) {
+CT_WIDE_INLINE bool test_blocks(const TriBlock* first, uint32_t count, const RayLanes& r, const Ray& ray, Hit& hit,
+                                TraversalStats& st) {
   bool found = false;
-  if (l.block_count == 0) {  // spheres among the primitives: one by one
-    for (uint32_t i = l.prim_begin; i < l.prim_begin + l.prim_count; ++i) {
-      const PackedPrim& p = v.prims[i];
-      if (Stats) ++st.prims;
-      float t, u, w;
-      if (intersect_prim(p, r.wt, ray, ray.tmin, hit.t, &t, &u, &w) && hit_is_closer(t, p.id, hit)) {
-        hit = Hit{t, p.id, u, w};
-        if (AnyHit) return true;
-        found = true;
-      }
-    }
-    return found;
-  }
-  for (uint32_t k = l.block_begin; k < l.block_begin + l.block_count; ++k) {
-    const TriBlock& b = v.blocks[k];
+  for (const TriBlock* bp = first; bp != first + count; ++bp) {
+    const TriBlock& b = *bp;
     F4 t, u, w;
     unsigned exact, valid;
     unsigned m = hit_block(b, r, hit.t, &t, &u, &w, &exact, &valid);
@@ -158,9 +145,52 @@ CT_WIDE_INLINE bool test_leaf(const WideBvhView& v, const WideLeaf& l, const Ray
   return found;
 }
 
-/// Single-ray traversal: all eight child boxes at once, the hit children visited nearest first
-/// (the others pushed far to near with their entry distances; a popped entry beyond the current
-/// hit, with kWideCullMargin, is skipped), leaves tested as they are reached.
+/// Tests the leaf of reference `ref` (kWideLeafBit set; accel/bvh_wide_cpu.h's wide_leaf_ref):
+/// its blocks, or its primitives one by one when it has no blocks (spheres among them).
+template <bool AnyHit, bool Stats>
+CT_WIDE_INLINE bool test_leaf(const WideBvhView& v, uint32_t ref, const RayLanes& r, const Ray& ray, Hit& hit,
+                              TraversalStats& st) {
+  const uint32_t blocks = (ref >> kWideBlockCountShift) & kWideMaxRefBlocks, index = ref & kWideLeafIndexMask;
+  if (blocks) return test_blocks<AnyHit, Stats>(v.blocks + index, blocks, r, ray, hit, st);
+  const WideLeaf& l = v.leaves[index];
+  if (l.block_count) return test_blocks<AnyHit, Stats>(v.blocks + l.block_begin, l.block_count, r, ray, hit, st);
+  bool found = false;
+  for (uint32_t i = l.prim_begin; i < l.prim_begin + l.prim_count; ++i) {
+    const PackedPrim& p = v.prims[i];
+    if (Stats) ++st.prims;
+    float t, u, w;
+    if (intersect_prim(p, r.wt, ray, ray.tmin, hit.t, &t, &u, &w) && hit_is_closer(t, p.id, hit)) {
+      hit = Hit{t, p.id, u, w};
+      if (AnyHit) return true;
+      found = true;
+    }
+  }
+  return found;
+}
+
+/// Asks for the memory of child `ref` (its node, or its blocks) ahead of its visit: the hit
+/// children of a node are fetched side by side instead of one miss after another.
+CT_WIDE_INLINE void prefetch_child(const WideBvhView& v, uint32_t ref) {
+  const char* p;
+  size_t bytes;
+  if (!(ref & kWideLeafBit)) {
+    p = reinterpret_cast<const char*>(v.nodes + ref);
+    bytes = sizeof(WideNode);
+  } else {
+    const uint32_t blocks = (ref >> kWideBlockCountShift) & kWideMaxRefBlocks;
+    if (!blocks) return;
+    p = reinterpret_cast<const char*>(v.blocks + (ref & kWideLeafIndexMask));
+    bytes = blocks * sizeof(TriBlock);
+  }
+  for (size_t i = 0; i < bytes; i += 64) __builtin_prefetch(p + i);
+  __builtin_prefetch(p + bytes - 1);
+}
+
+/// Single-ray traversal: all eight child boxes at once. Closest hit: the hit children visited
+/// nearest first (the others pushed far to near with their entry distances; a popped entry beyond
+/// the current hit, with kWideCullMargin, is skipped). Any hit: the hit children in slot order,
+/// unsorted, and not tested again when popped (the interval does not shrink before the ray ends),
+/// as Embree's occlusion traversal. Leaves are tested as they are reached.
 template <bool AnyHit, bool Stats>
 CT_WIDE_INLINE void traverse(const WideBvhView& v, const RayLanes& r, const Ray& ray, Hit& hit, TraversalStats& st) {
   struct Entry {
@@ -182,6 +212,12 @@ CT_WIDE_INLINE void traverse(const WideBvhView& v, const RayLanes& r, const Ray&
           ref = n.child[__builtin_ctz(m)];
           continue;
         }
+        for (unsigned q = m; q; q &= q - 1) prefetch_child(v, n.child[__builtin_ctz(q)]);
+        if (AnyHit) {
+          for (; m & (m - 1); m &= m - 1) stack[sp++] = Entry{n.child[__builtin_ctz(m)], 0.f};
+          ref = n.child[__builtin_ctz(m)];
+          continue;
+        }
         float d[kWideWidth];
         uint32_t c[kWideWidth];
         int k = 0;
@@ -200,8 +236,13 @@ CT_WIDE_INLINE void traverse(const WideBvhView& v, const RayLanes& r, const Ray&
         ref = c[k - 1];
         continue;
       }
-    } else if (test_leaf<AnyHit, Stats>(v, v.leaves[ref & ~kWideLeafBit], r, ray, hit, st) && AnyHit) {
+    } else if (test_leaf<AnyHit, Stats>(v, ref, r, ray, hit, st) && AnyHit) {
       return;
+    }
+    if (AnyHit) {
+      if (sp == 0) return;
+      ref = stack[--sp].ref;
+      continue;
     }
     for (;;) {
       if (sp == 0) return;
