@@ -256,6 +256,40 @@ def cpu_traversal_section(recs):
                                  "Embree best Mrays/s", "wide ÷ Embree", "commit", "file"]), ""]
 
 
+def cpu_time_section(recs):
+    """cutrace's CPU bvh (wide path) beside Embree's fastest configuration, both by the CPU time of
+    the process per run (cpu_mrays_per_s), on the same rays, card and thread count."""
+    def threads_of(r):
+        return r.get("threads") or int(r["card"].rsplit(",", 1)[-1].split()[0])
+    cpu = [r for r in recs if not is_peer(r) and r["device"] == "cpu" and r["accel"] == "bvh"
+           and r.get("cpu_traversal", "scalar") != "scalar" and r.get("cpu_mrays_per_s")]
+    peers = [r for r in recs if is_peer(r) and r.get("cpu_mrays_per_s") and r.get("mrays_per_s")]
+    rows = []
+    for w in sorted(latest(cpu, lambda r: (r["card"], r["scene"], r["ray_kind"], r["width"], r["height"])).values(),
+                    key=lambda r: (r["card"], r["scene"], kind_key(r["ray_kind"]))):
+        same = [r for r in peers if r["card"] == w["card"] and threads_of(r) == threads_of(w) and same_rays(r, w)]
+        p = max(same, key=lambda r: r["cpu_mrays_per_s"], default=None)
+        p_build = min((r["build_ms"] for r in same), default=None)
+        rows.append([w["scene"], w["ray_kind"], f'{w["width"]}×{w["height"]}', card_short(w["card"]), threads_of(w),
+                     rate_str(w["cpu_mrays_per_s"]), rate_str(w["mrays_per_s"]), fmt(w.get("nodes_per_ray"), 1),
+                     fmt(w.get("prims_per_ray"), 1),
+                     f'{rate_str(p["cpu_mrays_per_s"])} ({p["variant"].split(" ", 1)[-1]})' if p else "—",
+                     f'{w["cpu_mrays_per_s"] / p["cpu_mrays_per_s"]:.2f}×' if p else "—",
+                     fmt(w["build_ms"], 0), fmt(p_build, 0) if p_build else "—", w["commit"], w["_file"]])
+    lines = ["## CPU time: cutrace's CPU path vs Embree on a shared machine", "",
+             "Rates by the CPU time the process used per run (`cpu_mrays_per_s`: rays over the median of",
+             "the runs' process CPU time, all threads), which waiting for a core on a shared machine does not",
+             "lower; the wall-time rate of the same runs beside it. cutrace: `cutrace bench --device cpu` with the",
+             "default wide traversal of bvh; Embree: `embree_peer` on the very rays cutrace saved (`--save-rays`),",
+             "its fastest configuration by CPU time (query API, build quality), same thread count. Build: cutrace's",
+             "SAH build plus the wide conversion, and Embree's fastest build among its configurations.", ""]
+    if not rows:
+        return lines + ["No records with CPU times yet.", ""]
+    return lines + [table(rows, ["scene", "rays", "image", "CPU", "threads", "cutrace Mrays/s (CPU time)",
+                                 "cutrace Mrays/s (wall)", "nodes/ray", "prims/ray", "Embree best Mrays/s (CPU time)",
+                                 "cutrace ÷ Embree", "cutrace build ms", "Embree build ms", "commit", "file"]), ""]
+
+
 # ---- the issue's targets and the lecture's analyses, from the records ----------------------------
 
 # (scene, ray kind) → floor in Mrays/s (H100, standard views at 1920×1080, best structure and variant);
@@ -637,6 +671,7 @@ def main():
     lines += round_two_section(recs)
     lines += analyses_section(recs)
     lines += peer_section(recs)
+    lines += cpu_time_section(recs)
     lines += cpu_traversal_section(recs)
     lines += device_tables(recs)
     lines += distributed_section(a.results)

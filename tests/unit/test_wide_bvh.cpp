@@ -4,8 +4,8 @@
 // reference is held to the oracle's documented rounding (tests/oracle_rays.h: the very same hit
 // when it reports the same primitive, another one only at a tie or near-tie, t within 1e-6
 // relative, which its box culling against the running hit distance may decide either way; the wide
-// traversal culls with a margin, kWideCullMargin, and keeps those boxes). The layout holds every
-// primitive exactly once.
+// traversal culls with a margin, kWideCullMargin, and keeps those boxes), for single rays and for
+// packets of coherent rays alike. The layout holds every primitive exactly once.
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -91,10 +91,38 @@ class WideBvh : public ::testing::TestWithParam<Case> {};
 
 }  // namespace
 
+/// Coherent rays in groups of eight, which the wide traversal traces as packets (as every group of
+/// eight with at least four valid rays; the random rays after them as well): a camera's rows (24×16 rays toward the scene) and segments from a grid of points
+/// inside the scene box to one light beyond a corner (shadow rays); every fifth group has an invalid
+/// ray in lane 3 (packets of the valid rays). Multiples of eight from the start of the ray array.
+std::vector<Ray> packet_rays(const Scene& s) {
+  std::vector<Ray> rays;
+  const Aabb b = s.bounds();
+  const Vec3f c = b.center(), e = b.extent();
+  const float diag = length(e);
+  const Vec3f eye = c + Vec3f(0.31f, 0.27f, 1.f) * (1.5f * diag);
+  for (int j = 0; j < 16; ++j)
+    for (int i = 0; i < 24; ++i) {
+      const Vec3f target = c + Vec3f(e.x * (float(i) / 23.f - 0.5f), e.y * (float(j) / 15.f - 0.5f), 0.f);
+      rays.push_back(Ray{eye, 0.f, normalize(target - eye), INFINITY});
+    }
+  const Vec3f light = b.hi + e * 0.4f;
+  for (int j = 0; j < 16; ++j)
+    for (int i = 0; i < 24; ++i) {
+      const Vec3f o = b.lo + Vec3f(e.x * (float(i) + 0.5f) / 24.f, e.y * (float(j) + 0.5f) / 16.f, e.z * 0.5f);
+      const Vec3f d = light - o;
+      rays.push_back(Ray{o, 0.f, normalize(d), length(d)});
+    }
+  for (size_t g = 0; g < rays.size() / 8; g += 5) rays[8 * g + 3].tmax = -1.f;
+  return rays;
+}
+
 TEST_P(WideBvh, EveryTraversalEqualsBruteForce) {
   const Case c = GetParam();
   const Scene s = adversarial(c.scene);
-  std::vector<Ray> rays = test::oracle_rays(s, c.rays, 0xB16B00B5);
+  std::vector<Ray> rays = packet_rays(s);
+  const std::vector<Ray> random = test::oracle_rays(s, c.rays, 0xB16B00B5);
+  rays.insert(rays.end(), random.begin(), random.end());
   // rays along the axes through every vertex of a few triangles: exact edge and vertex hits
   for (uint32_t t = 0; t < std::min<uint32_t>(s.num_triangles(), 64); ++t)
     for (int k = 0; k < 3; ++k)

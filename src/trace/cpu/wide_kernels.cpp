@@ -4,8 +4,10 @@
 // the pragma: their inline functions are compiled for the baseline only.
 #include "trace/cpu/wide_kernels.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <new>
 #include <string>
 
 #include "cutrace/core/error.h"

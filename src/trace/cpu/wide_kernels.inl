@@ -186,20 +186,21 @@ CT_WIDE_INLINE void prefetch_child(const WideBvhView& v, uint32_t ref) {
   __builtin_prefetch(p + bytes - 1);
 }
 
-/// Single-ray traversal: all eight child boxes at once. Closest hit: the hit children visited
+/// Single-ray traversal of the subtree `start` (v.root: the whole tree): all eight child boxes at once. Closest hit: the hit children visited
 /// nearest first (the others pushed far to near with their entry distances; a popped entry beyond
 /// the current hit, with kWideCullMargin, is skipped). Any hit: the hit children in slot order,
 /// unsorted, and not tested again when popped (the interval does not shrink before the ray ends),
 /// as Embree's occlusion traversal. Leaves are tested as they are reached.
 template <bool AnyHit, bool Stats>
-CT_WIDE_INLINE void traverse(const WideBvhView& v, const RayLanes& r, const Ray& ray, Hit& hit, TraversalStats& st) {
+CT_WIDE_INLINE void traverse(const WideBvhView& v, const RayLanes& r, const Ray& ray, Hit& hit, TraversalStats& st,
+                             uint32_t start) {
   struct Entry {
     uint32_t ref;
     float t;
   };
   Entry stack[kWideMaxDepth * (kWideWidth - 1) + 1];
   uint32_t sp = 0;
-  uint32_t ref = v.root;
+  uint32_t ref = start;
   if (ref == kWideNone) return;
   for (;;) {
     if (!(ref & kWideLeafBit)) {
@@ -265,17 +266,185 @@ inline Hit trace_one(const WideBvhView& v, const RebaseFrame& frame, const Ray& 
     const float shift = rebase_ray(frame, ray);
     hit.t = ray.tmax;
     const RayLanes r(ray);
-    traverse<AnyHit, Stats>(v, r, ray, hit, st);
+    traverse<AnyHit, Stats>(v, r, ray, hit, st, v.root);
     hit.t = hit.valid() ? unrebase_t(hit.t, shift) : INFINITY;
   }
   if (Stats) *stats = st;
   return hit;
 }
 
+constexpr int kPacket = 8;               // rays per packet (the AVX2 lanes)
+constexpr unsigned kPacketMinRays = 4;   // fewer valid rays in a group of eight: traced one by one
+constexpr unsigned kPacketSplitRays = 2; // a subtree entered by at most this many rays: one by one
+
+/// Storage for eight RayLanes, constructed only for the valid rays of a group.
+struct alignas(alignof(RayLanes)) PacketRays {
+  unsigned char raw[kPacket][sizeof(RayLanes)];
+  RayLanes& operator[](int l) { return *reinterpret_cast<RayLanes*>(raw[l]); }
+};
+
+/// Packet traversal of the rays in `active` (at least two) of eight re-based rays (Wald et al.,
+/// "Interactive Rendering with Coherent Ray Tracing", EG 2001; Embree's hybrid packet kernels): a
+/// node is read once for all of them and each child box is tested against the eight rays at once;
+/// a child is entered with the rays that hit it. Every lane evaluates the single-ray box test's
+/// expressions (the same operands in the same order, its own near planes, the same culling
+/// distance hit.t × kWideCullMargin) and its leaves are tested by the single-ray leaf test: a box
+/// is skipped for a ray only where the ray's own test would skip it, so each ray gets the
+/// single-ray traversal's answer bit for bit (only the order of the visits differs). Closest hit:
+/// children are entered nearest first by their nearest entry over the packet's rays. Any hit: slot
+/// order, and a ray leaves the packet at its first hit.
+template <bool AnyHit, bool Stats>
+CT_WIDE_INLINE void traverse_packet(const WideBvhView& v, PacketRays& r, const Ray* ray, Hit* hit, TraversalStats* st,
+                                    unsigned active) {
+  F8 org[3], inv[3], inv_far[3], tmin, tfar;
+  for (int l = 0; l < kPacket; ++l) {
+    const bool on = active >> l & 1;
+    for (int a = 0; a < 3; ++a) {
+      org[a][l] = on ? r[l].org[a][0] : 0.f;
+      inv[a][l] = on ? r[l].inv[a][0] : 0.f;
+      inv_far[a][l] = on ? r[l].inv_far[a][0] : 0.f;
+    }
+    tmin[l] = on ? r[l].tmin : 0.f;
+    tfar[l] = on ? hit[l].t * kWideCullMargin : 0.f;
+  }
+  I8 neg[3];  // per ray: the near plane is hi on this axis
+  for (int a = 0; a < 3; ++a)
+    for (int l = 0; l < kPacket; ++l) neg[a][l] = (active >> l & 1) && r[l].neg[a] ? -1 : 0;
+  struct Entry {
+    uint32_t ref;
+    unsigned mask;
+    float t;
+  };
+  Entry stack[kWideMaxDepth * (kWideWidth - 1) + 1];
+  uint32_t sp = 0;
+  uint32_t ref = v.root;
+  unsigned mask = active;
+  if (ref == kWideNone) return;
+  for (;;) {
+    if (unsigned(__builtin_popcount(mask)) <= kPacketSplitRays) {
+      // too few rays left here for a packet to pay (Benthin et al., "Combining Single and Packet-Ray
+      // Tracing for Arbitrary Ray Distributions on the Intel MIC Architecture", TVCG 2012)
+      for (unsigned q = mask; q; q &= q - 1) {
+        const int l = __builtin_ctz(q);
+        traverse<AnyHit, Stats>(v, r[l], ray[l], hit[l], st[l], ref);
+        if (AnyHit && hit[l].valid()) active &= ~(1u << l);
+        if (!AnyHit) tfar[l] = hit[l].t * kWideCullMargin;
+      }
+      if (AnyHit && !active) return;
+    } else if (!(ref & kWideLeafBit)) {
+      const WideNode& n = v.nodes[ref];
+      if (Stats)
+        for (unsigned q = mask; q; q &= q - 1) ++st[__builtin_ctz(q)].nodes;
+      uint32_t c[kWideWidth];
+      unsigned cm[kWideWidth];
+      float d[kWideWidth];
+      int k = 0;
+      for (int s = 0; s < kWideWidth && n.child[s] != kWideNone; ++s) {
+        F8 t0 = tmin, t1 = tfar;
+        for (int a = 0; a < 3; ++a) {
+          const F8 lo = splat8(n.lo[a][s]), hi = splat8(n.hi[a][s]);
+          const F8 tn = ((neg[a] ? hi : lo) - org[a]) * inv[a];
+          const F8 tf = ((neg[a] ? lo : hi) - org[a]) * inv_far[a];
+          t0 = vmax(tn, t0);
+          t1 = vmin(tf, t1);
+        }
+        const unsigned m = lanes8(t0 <= t1) & mask;
+        if (!m) continue;
+        float near = INFINITY;
+        if (!AnyHit)
+          for (unsigned q = m; q; q &= q - 1) near = std::min(near, t0[__builtin_ctz(q)]);
+        int j = k++;  // insertion, farthest first (any hit: slot order)
+        for (; !AnyHit && j > 0 && d[j - 1] < near; --j) {
+          d[j] = d[j - 1];
+          c[j] = c[j - 1];
+          cm[j] = cm[j - 1];
+        }
+        d[j] = near;
+        c[j] = n.child[s];
+        cm[j] = m;
+      }
+      if (k) {
+        for (int j = 0; j < k; ++j) prefetch_child(v, c[j]);
+        for (int j = 0; j < k - 1; ++j) stack[sp++] = Entry{c[j], cm[j], d[j]};
+        ref = c[k - 1];
+        mask = cm[k - 1];
+        continue;
+      }
+    } else {
+      for (unsigned q = mask; q; q &= q - 1) {
+        const int l = __builtin_ctz(q);
+        if (test_leaf<AnyHit, Stats>(v, ref, r[l], ray[l], hit[l], st[l])) {
+          if (AnyHit) active &= ~(1u << l);
+          else tfar[l] = hit[l].t * kWideCullMargin;
+        }
+      }
+      if (AnyHit && !active) return;
+    }
+    for (;;) {  // the next entry with rays left (closest hit: and one of them not past its nearest entry)
+      if (sp == 0) return;
+      const Entry e = stack[--sp];
+      mask = e.mask & active;
+      float far = 0.f;  // closest hit: the farthest culling distance of the entry's rays
+      if (!AnyHit)
+        for (unsigned q = mask; q; q &= q - 1) far = std::max(far, tfar[__builtin_ctz(q)]);
+      if (mask && (AnyHit || e.t <= far)) {
+        ref = e.ref;
+        break;
+      }
+    }
+  }
+}
+
+/// Rays [0, kPacket) of `given`: re-based, then traced as a packet when at least kPacketMinRays
+/// are valid, else one by one; answers as trace_one. Packets pay for neighbouring rays (a camera's
+/// tile, a point light's shadow rays, short AO rays from nearby points: measured in
+/// docs/benchmarks.md); rays that part ways continue one by one (kPacketSplitRays).
+template <bool AnyHit, bool Stats>
+CT_WIDE_INLINE void trace_group(const WideBvhView& v, const RebaseFrame& frame, const Ray* given, Hit* out,
+                                TraversalStats* stats) {
+  Ray ray[kPacket];
+  float shift[kPacket];
+  Hit hit[kPacket];
+  TraversalStats st[kPacket];
+  PacketRays lanes;
+  unsigned valid = 0;
+  for (int l = 0; l < kPacket; ++l) {
+    hit[l] = miss_hit();
+    if (!ray_is_valid(given[l])) continue;
+    ray[l] = given[l];
+    shift[l] = rebase_ray(frame, ray[l]);
+    hit[l].t = ray[l].tmax;
+    new (&lanes[l]) RayLanes(ray[l]);
+    valid |= 1u << l;
+  }
+  if (unsigned(__builtin_popcount(valid)) >= kPacketMinRays) {
+    traverse_packet<AnyHit, Stats>(v, lanes, ray, hit, st, valid);
+  } else {
+    for (unsigned q = valid; q; q &= q - 1) {
+      const int l = __builtin_ctz(q);
+      traverse<AnyHit, Stats>(v, lanes[l], ray[l], hit[l], st[l], v.root);
+    }
+  }
+  for (int l = 0; l < kPacket; ++l) {
+    out[l] = hit[l];
+    if (valid >> l & 1) out[l].t = hit[l].valid() ? unrebase_t(hit[l].t, shift[l]) : INFINITY;
+    if (Stats) stats[l] = st[l];
+  }
+}
+
 template <bool AnyHit, bool Stats>
 void trace_batch(const WideBvhView& v, const RebaseFrame& frame, const Ray* rays, size_t n, Hit* hits, uint8_t* occ,
                  TraversalStats* stats) {
-  for (size_t i = 0; i < n; ++i) {
+  size_t i = 0;
+  for (; i + kPacket <= n; i += kPacket) {
+    Hit h[kPacket];
+    trace_group<AnyHit, Stats>(v, frame, rays + i, h, Stats ? stats + i : nullptr);
+    for (int l = 0; l < kPacket; ++l) {
+      if (AnyHit) occ[i + l] = h[l].valid();
+      else hits[i + l] = h[l];
+    }
+  }
+  for (; i < n; ++i) {
     const Hit h = trace_one<AnyHit, Stats>(v, frame, rays[i], Stats ? stats + i : nullptr);
     if (AnyHit) occ[i] = h.valid();
     else hits[i] = h;
