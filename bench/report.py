@@ -282,7 +282,11 @@ def cpu_time_section(recs):
              "lower; the wall-time rate of the same runs beside it. cutrace: `cutrace bench --device cpu` with the",
              "default wide traversal of bvh; Embree: `embree_peer` on the very rays cutrace saved (`--save-rays`),",
              "its fastest configuration by CPU time (query API, build quality), same thread count. Build: cutrace's",
-             "SAH build plus the wide conversion, and Embree's fastest build among its configurations.", ""]
+             "SAH build plus the wide conversion, and Embree's fastest build among its configurations.",
+             "Where cutrace falls short: a `perf record -e cpu-clock` profile of the Dragon's shadow rays on the",
+             "2-core machine puts most of the traversal's samples on the first loads of a node and of a leaf's",
+             "triangle block (memory latency), not on the box or triangle arithmetic; Embree's lead is largest",
+             "with its packet and stream queries on incoherent rays.", ""]
     if not rows:
         return lines + ["No records with CPU times yet.", ""]
     return lines + [table(rows, ["scene", "rays", "image", "CPU", "threads", "cutrace Mrays/s (CPU time)",
