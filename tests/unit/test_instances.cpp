@@ -284,7 +284,9 @@ TEST(Instances, IdentityInstanceEqualsThePlainTracer) {
   const std::vector<Ray> rays = test::oracle_rays(mesh, 2000, 21);
   const float diag = length(mesh.bounds().extent());
   for (AccelKind kind : structure_kinds()) {
-    Tracer plain(mesh, cpu(kind)), inst(s, cpu(kind));
+    TraceOptions unrefined = cpu(kind);
+    unrefined.refine_t = false;  // instanced hits keep the traversal's t (docs/instancing.md)
+    Tracer plain(mesh, unrefined), inst(s, cpu(kind));
     const test::Answers ref = test::answers(plain, rays);
     test::Answers got;
     got.hits.resize(rays.size());
