@@ -135,4 +135,23 @@ int run_one(const uint8_t* data, size_t size, Load&& load) {
   return 0;
 }
 
+/// Runs load(bytes, options) twice: flattened (the default), then with instances kept, where
+/// every stored mesh must hold as a scene does and the instances must pass check_instances.
+template <typename Load>
+int run_flat_and_instanced(const uint8_t* data, size_t size, Load&& load) {
+  run_one(data, size, [&](std::string_view bytes) { return load(bytes, LoadOptions{}); });
+  return run_one(data, size, [&](std::string_view bytes) {
+    LoadOptions keep;
+    keep.keep_instances = true;
+    Scene s = load(bytes, keep);
+    for (const Scene& m : s.meshes) check_scene(m);
+    try {
+      s.check_instances();
+    } catch (const Error&) {
+      finding("a loader kept an instance that check_instances refuses");
+    }
+    return s;
+  });
+}
+
 }  // namespace cutrace::fuzz
