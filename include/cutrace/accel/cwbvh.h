@@ -167,8 +167,8 @@ struct CwbvhNodeRay {
     const float fx = box_madd(cwbvh_byte(far_x, i), scale_inv.x, far_off.x);
     const float fy = box_madd(cwbvh_byte(far_y, i), scale_inv.y, far_off.y);
     const float fz = box_madd(cwbvh_byte(far_z, i), scale_inv.z, far_off.z);
-    const float t0 = fmaxf(fmaxf(nx, ny), fmaxf(nz, tmin));
-    const float t1 = fminf(fminf(fx, fy), fminf(fz, tmax));
+    const float t0 = slab_max(slab_max(nx, ny), slab_max(nz, tmin));
+    const float t1 = slab_min(slab_min(fx, fy), slab_min(fz, tmax));
     return t0 <= t1;
   }
 };

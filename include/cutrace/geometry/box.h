@@ -3,7 +3,7 @@
 /// Ray–box slab test (Kay & Kajiya 1986) made robust as in Ize, "Robust BVH Ray Traversal",
 /// JCGT 2013: the far distance is scaled by 1 + 2·γ(3) so rounding can never cull a box that the
 /// ray really crosses (conservative), and zero direction components (inv = ±inf) are handled by
-/// the NaN-discarding fminf/fmaxf: a slab the ray runs inside of constrains nothing, a slab it runs
+/// the NaN-discarding minimum and maximum (slab_min/slab_max): a slab the ray runs inside of constrains nothing, a slab it runs
 /// outside of yields +inf/-inf and culls the box. Near and far planes are chosen by the sign of the
 /// reciprocal (Williams et al., "An Efficient and Robust Ray–Box Intersection Algorithm", JGT 2005),
 /// not by comparing the two distances: with the origin on a face and a zero component one distance
@@ -32,6 +32,25 @@ struct BoxRay {
         inv_far(inv.x * kSlabFarScale, inv.y * kSlabFarScale, inv.z * kSlabFarScale) {}
 };
 
+/// max(a, b) for a slab distance `a` that may be NaN (0·inf) and a running bound `b` that is not:
+/// b when a is NaN, as fmaxf. fmaxf itself on the GPU (one instruction); a comparison on the host,
+/// where fmaxf's NaN rules make it a libm call (x86-64: `a > b ? a : b` is one maxss).
+CT_HDI float slab_max(float a, float b) {
+#if CT_DEVICE_CODE
+  return fmaxf(a, b);
+#else
+  return a > b ? a : b;
+#endif
+}
+/// min(a, b) with slab_max's rules.
+CT_HDI float slab_min(float a, float b) {
+#if CT_DEVICE_CODE
+  return fminf(a, b);
+#else
+  return a < b ? a : b;
+#endif
+}
+
 /// Entry/exit parameters of the ray in `b`, clipped to [tmin, tmax]; true when t_enter <= t_exit.
 CT_HDI bool intersect_box(const Aabb& b, const BoxRay& r, float tmin, float tmax, float* t_enter,
                           float* t_exit) {
@@ -40,8 +59,8 @@ CT_HDI bool intersect_box(const Aabb& b, const BoxRay& r, float tmin, float tmax
     const bool neg = r.inv[a] < 0.f;  // near plane: hi when the ray runs toward −a
     const float tn = ((neg ? b.hi[a] : b.lo[a]) - r.org[a]) * r.inv[a];
     const float tf = ((neg ? b.lo[a] : b.hi[a]) - r.org[a]) * r.inv_far[a];
-    t0 = fmaxf(tn, t0);  // NaN (0·inf) leaves t0 as it was
-    t1 = fminf(tf, t1);
+    t0 = slab_max(tn, t0);  // NaN (0·inf) leaves t0 as it was
+    t1 = slab_min(tf, t1);
   }
   *t_enter = t0;
   *t_exit = t1;
@@ -96,8 +115,8 @@ CT_HDI bool intersect_box_fma(const Aabb& b, const FmaBoxRay& r, float tmin, flo
 #endif
   for (int a = 0; a < 3; ++a) {
     const bool neg = r.inv[a] < 0.f;
-    t0 = fmaxf(box_madd(neg ? b.hi[a] : b.lo[a], r.inv[a], r.near_off[a]), t0);
-    t1 = fminf(box_madd(neg ? b.lo[a] : b.hi[a], r.inv[a], r.far_off[a]), t1);
+    t0 = slab_max(box_madd(neg ? b.hi[a] : b.lo[a], r.inv[a], r.near_off[a]), t0);
+    t1 = slab_min(box_madd(neg ? b.lo[a] : b.hi[a], r.inv[a], r.far_off[a]), t1);
   }
   *t_enter = t0;
   *t_exit = t1;
