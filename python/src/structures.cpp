@@ -82,16 +82,25 @@ auto file_errors(const std::string& path, F f) -> decltype(f()) {
   }
 }
 
-nb::dict closest_hit(PyStructure& s, const RaysArray& rays, const std::string& device, unsigned nthreads) {
+/// The rays' leading shape; traced by f(tracer, rays, n) on `device` without the GIL.
+template <class F>
+std::vector<size_t> trace_rays(PyStructure& s, const RaysArray& rays, const std::string& device, unsigned nthreads, F f) {
   std::vector<size_t> lead;
   size_t n = 0;
   const Ray* r = rays_of(rays, &lead, &n);
   Tracer& t = tracer_for(s, device, nthreads);
-  std::vector<Hit> hits(n);
-  {
-    nb::gil_scoped_release release;
+  nb::gil_scoped_release release;
+  f(t, r, n);
+  return lead;
+}
+
+nb::dict closest_hit(PyStructure& s, const RaysArray& rays, const std::string& device, unsigned nthreads) {
+  std::vector<Hit> hits;
+  const std::vector<size_t> lead = trace_rays(s, rays, device, nthreads, [&](Tracer& t, const Ray* r, size_t n) {
+    hits.resize(n);
     t.closest_hit(r, n, hits.data());
-  }
+  });
+  const size_t n = hits.size();
   std::vector<float> th(n), uv(2 * n);
   std::vector<uint32_t> ids(n);
   for (size_t i = 0; i < n; ++i) {
@@ -110,15 +119,11 @@ nb::dict closest_hit(PyStructure& s, const RaysArray& rays, const std::string& d
 }
 
 nb::object any_hit(PyStructure& s, const RaysArray& rays, const std::string& device, unsigned nthreads) {
-  std::vector<size_t> lead;
-  size_t n = 0;
-  const Ray* r = rays_of(rays, &lead, &n);
-  Tracer& t = tracer_for(s, device, nthreads);
-  std::vector<uint8_t> occ(n);
-  {
-    nb::gil_scoped_release release;
+  std::vector<uint8_t> occ;
+  const std::vector<size_t> lead = trace_rays(s, rays, device, nthreads, [&](Tracer& t, const Ray* r, size_t n) {
+    occ.resize(n);
     t.any_hit(r, n, occ.data());
-  }
+  });
   return numpy_of(std::move(occ), lead);
 }
 
