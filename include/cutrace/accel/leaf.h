@@ -62,7 +62,7 @@ struct PrimLeaf {
     const uint64_t c0 = Stats ? device_clock() : 0;
     bool found = false;
     for (uint32_t i = begin; i < end; ++i) {
-      if (test(prims[i], hit)) {
+      if (test(load_prim(prims, i), hit)) {
         found = true;
         if (AnyHit) break;
       }
@@ -74,7 +74,7 @@ struct PrimLeaf {
     const uint64_t c0 = Stats ? device_clock() : 0;
     bool found = false;
     for (uint32_t k = 0; k < n; ++k) {
-      if (test(prims[ids[k]], hit)) {
+      if (test(load_prim(prims, ids[k]), hit)) {
         found = true;
         if (AnyHit) break;
       }

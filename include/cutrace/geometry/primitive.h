@@ -34,6 +34,27 @@ CT_HDI PackedPrim pack_sphere(const Sphere& s, uint32_t id) {
   return p;
 }
 
+/// Primitive i of an array of records: on the device three 16-byte loads through the read-only
+/// data cache (a plain copy of the struct compiles to one scalar load per field used, up to eleven
+/// per triangle), on the host a copy. `prims` must be 16-byte aligned, as every record array the
+/// builders and uploads make is.
+CT_HDI PackedPrim load_prim(const PackedPrim* prims, uint32_t i) {
+#if CT_DEVICE_CODE
+  const float4* p = reinterpret_cast<const float4*>(prims + i);
+  const float4 a = __ldg(p), b = __ldg(p + 1), c = __ldg(p + 2);
+  PackedPrim r;
+  r.p0 = Vec3f(a.x, a.y, a.z);
+  r.id = __float_as_uint(a.w);
+  r.p1 = Vec3f(b.x, b.y, b.z);
+  r.kind = __float_as_uint(b.w);
+  r.p2 = Vec3f(c.x, c.y, c.z);
+  r.pad = 0;
+  return r;
+#else
+  return prims[i];
+#endif
+}
+
 /// Tests one primitive; true on a hit in [tmin, tmax] with t, u, v written.
 template <TriangleAlgo A>
 CT_HDI bool intersect_prim(const PackedPrim& p, const TriangleIntersector<A>& isect, const Ray& ray, float tmin,

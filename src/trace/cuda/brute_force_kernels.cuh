@@ -11,20 +11,6 @@ namespace cutrace::cuda {
 /// Threads per block for the brute-force kernels (the tile of SharedTriangles is one block).
 constexpr int kBruteBlock = 128;
 
-/// One primitive through the read-only cache as three 16-byte loads.
-__device__ __forceinline__ PackedPrim load_prim(const PackedPrim* prims, uint32_t i) {
-  const float4* p = reinterpret_cast<const float4*>(prims + i);
-  const float4 a = __ldg(p), b = __ldg(p + 1), c = __ldg(p + 2);
-  PackedPrim r;
-  r.p0 = Vec3f(a.x, a.y, a.z);
-  r.id = __float_as_uint(a.w);
-  r.p1 = Vec3f(b.x, b.y, b.z);
-  r.kind = __float_as_uint(b.w);
-  r.p2 = Vec3f(c.x, c.y, c.z);
-  r.pad = 0;
-  return r;
-}
-
 template <bool AnyHit>
 __device__ __forceinline__ void write_result(const Hit& h, uint32_t i, Hit* hits, uint8_t* occ) {
   if (AnyHit) occ[i] = h.valid() ? 1 : 0;

@@ -11,15 +11,19 @@
 namespace cutrace::cuda {
 
 constexpr int kTraceBlock = 128;
-/// Resident blocks per SM the trace kernels are compiled for (`__launch_bounds__`' second
-/// argument; ptxas caps registers to fit). 1 (no cap) unless a build sets
-/// -DCUTRACE_TRACE_MIN_BLOCKS=N to measure an occupancy/register trade (docs/benchmarks.md).
-#ifndef CUTRACE_TRACE_MIN_BLOCKS
-#define CUTRACE_TRACE_MIN_BLOCKS 1
+/// The trace kernels' `__launch_bounds__`: the block size only, unless a build sets
+/// -DCUTRACE_TRACE_MIN_BLOCKS=N (resident blocks per SM; ptxas caps registers to fit) to measure
+/// an occupancy/register trade (docs/benchmarks.md). Not `(kTraceBlock, 1)` by default: naming a
+/// minimum of one block tells ptxas occupancy does not matter, and it spent 96 registers on the
+/// CWBVH kernels and 64 on the BVH ones where the block size alone gives 64–72 and 54–56 (ptxas -v, sm_90).
+#ifdef CUTRACE_TRACE_MIN_BLOCKS
+#define CUTRACE_TRACE_BOUNDS __launch_bounds__(kTraceBlock, CUTRACE_TRACE_MIN_BLOCKS)
+#else
+#define CUTRACE_TRACE_BOUNDS __launch_bounds__(kTraceBlock)
 #endif
 
 template <class Accel, TriangleAlgo A, bool AnyHit, bool Stats>
-__global__ void __launch_bounds__(kTraceBlock, CUTRACE_TRACE_MIN_BLOCKS) trace_kernel(typename Accel::View view, const PackedPrim* prims, RebaseFrame rebase,
+__global__ void CUTRACE_TRACE_BOUNDS trace_kernel(typename Accel::View view, const PackedPrim* prims, RebaseFrame rebase,
                                                              const Ray* rays, uint32_t n, uint32_t image_width, Hit* hits,
                                                              uint8_t* occ, TraversalStats* stats) {
   uint32_t i;
@@ -32,7 +36,7 @@ __global__ void __launch_bounds__(kTraceBlock, CUTRACE_TRACE_MIN_BLOCKS) trace_k
 /// Persistent threads: each warp takes the next 32 rays (one atomic per warp) until none are left.
 /// `next` must be 0 at launch.
 template <class Accel, TriangleAlgo A, bool AnyHit>
-__global__ void __launch_bounds__(kTraceBlock, CUTRACE_TRACE_MIN_BLOCKS) trace_persistent_kernel(typename Accel::View view, const PackedPrim* prims,
+__global__ void CUTRACE_TRACE_BOUNDS trace_persistent_kernel(typename Accel::View view, const PackedPrim* prims,
                                                                         RebaseFrame rebase, const Ray* rays, uint32_t n, uint32_t image_width,
                                                                         Hit* hits, uint8_t* occ, unsigned long long* next) {
   const uint32_t lane = threadIdx.x & 31u;
