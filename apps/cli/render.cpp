@@ -26,6 +26,7 @@ namespace {
 struct RenderCommand {
   std::string scene, out, device = "auto", camera, up, view, tri = "watertight", accel = "bvh", builder = "sah";
   std::string structure, frames, shard;  ///< --structure FILE, --frames CAMERAS.json, --shard I/N | auto[/N]
+  std::string crop;                      ///< --crop X0,Y0,X1,Y1
   std::string integrator = "whitted", env, aov;
   uint32_t width = 640, height = 480, spp = 0, seed = 0;
   int depth = 5;
@@ -52,6 +53,22 @@ void apply_view(const std::string& spec, const Scene& scene, RenderOptions& opt)
   const View v = find_view(file, name);
   opt.camera = v.cam;
   if (opt.lights.empty()) opt.lights.push_back({v.light, Vec3f(default_light_intensity(scene))});
+}
+
+/// --crop X0,Y0,X1,Y1: four pixel coordinates, the window inside the width × height image.
+CropWindow parse_crop(const std::string& s, uint32_t width, uint32_t height) {
+  const std::vector<std::string> parts = split_list(s);
+  uint32_t v[4] = {0, 0, 0, 0};
+  bool ok = parts.size() == 4;
+  for (size_t i = 0; ok && i < 4; ++i) {
+    const std::string& p = parts[i];
+    ok = !p.empty() && p.size() <= 9 && std::all_of(p.begin(), p.end(), [](char ch) { return ch >= '0' && ch <= '9'; });
+    if (ok) v[i] = uint32_t(std::stoul(p));
+  }
+  if (!ok) throw Error("--crop: expected X0,Y0,X1,Y1 (four pixel coordinates >= 0), got '" + s + "'");
+  const CropWindow w{v[0], v[1], v[2], v[3]};
+  check_crop_window(w, width, height, "--crop");
+  return w;
 }
 
 /// Progress on stderr (when a terminal): bar, percentage, samples per second and the time left
@@ -172,6 +189,8 @@ int run_render(const RenderCommand& c) {
     if (which == 2) opt.aov_depth = &aov_depth;
   }
   for (const auto& f : aov_files) check_output_path(f.first);
+  if (!c.crop.empty()) opt.crop = parse_crop(c.crop, c.width, c.height);
+  const uint32_t out_w = opt.crop ? opt.crop->width() : c.width, out_h = opt.crop ? opt.crop->height() : c.height;
   check_render_options(opt);
   opt.trace.device = resolve_device(c.device, &opt.trace.device_index);
   opt.trace.triangle = parse_triangle_algo(c.tri);
@@ -213,7 +232,7 @@ int run_render(const RenderCommand& c) {
   }
   if (frames) return render_frames(c, scene, opt, cams, shard, load_ms);
   ProgressBar bar;
-  bar.total_samples = double(c.width) * c.height * (opt.spp ? opt.spp : (opt.integrator == Integrator::Path ? 64 : 1));
+  bar.total_samples = double(out_w) * out_h * (opt.spp ? opt.spp : (opt.integrator == Integrator::Path ? 64 : 1));
   bar.time_limit_s = opt.time_limit_s;
   if (!c.quiet) opt.progress = [&bar](double f) { bar(f); };
   RenderStats st;
@@ -222,7 +241,7 @@ int run_render(const RenderCommand& c) {
   write_image(c.out, img);
   for (const auto& f : aov_files) {
     if (f.second == 2) {
-      Image d(c.width, c.height);
+      Image d(out_w, out_h);
       for (size_t i = 0; i < d.pixels.size(); ++i) d.pixels[i] = Vec3f(aov_depth[i]);
       write_image(f.first, d);
     } else {
@@ -242,7 +261,7 @@ int run_render(const RenderCommand& c) {
                  to_string(opt.structure ? opt.structure->kind : opt.trace.accel), to_string(opt.trace.triangle), to_string(opt.integrator), c.width, c.height,
                  st.spp, c.depth, st.num_lights, load_ms, st.build_ms, st.setup_ms, st.render_ms, write_ms,
                  static_cast<unsigned long long>(st.rays), mrays,
-                 st.render_ms > 0 ? double(c.width) * c.height * st.spp / (st.render_ms * 1e-3) : 0.0, c.out.c_str());
+                 st.render_ms > 0 ? double(out_w) * out_h * st.spp / (st.render_ms * 1e-3) : 0.0, c.out.c_str());
   }
   return 0;
 }
@@ -281,6 +300,8 @@ Command add_render_command(CLI::App& app) {
   cmd->add_option("--grid-lambda", c->grid_lambda, "grid and hgrid: cells per primitive (the density λ)")->capture_default_str()->check(grid_lambda_range());
   cmd->add_option("--threads", c->threads, "CPU threads (0 = all)")->check(threads_range());
   cmd->add_option("--structure", c->structure, "Structure saved by `cutrace build` for this scene (instead of building --accel)");
+  cmd->add_option("--crop", c->crop, "render only the pixels X0 <= x < X1, Y0 <= y < Y1 of the image: X0,Y0,X1,Y1 "
+                                      "(each pixel as in the full render)");
   cmd->add_option("--frames", c->frames,
                   "Camera path: a JSON array of {eye, target, vfov[, up][, light]}; -o is then a frame pattern such as "
                   "'out/frame_%05d.exr', and frames already written are skipped");

@@ -255,8 +255,10 @@ def render(
     focus_distance: float = 0.0,
     env: PathLike | None = None,
     env_intensity: float = 1.0,
+    crop: Sequence[int] | None = None,
 ) -> npt.NDArray[np.float32]:
-    """Renders with the Whitted integrator or the path tracer: linear-RGB float32 (height, width, 3)."""
+    """Renders with the Whitted integrator or the path tracer: linear-RGB float32 (height, width, 3), or
+    with crop (x0, y0, x1, y1) that window of the image, (y1 - y0, x1 - x0, 3)."""
 
 def write_image(path: PathLike, image: ArrayLike) -> None:
     """Writes a float32 (H, W, 3) linear-RGB image to .png (8-bit sRGB) or .exr, atomically."""

@@ -589,7 +589,8 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
                         std::optional<float> fov, std::optional<std::vector<std::vector<float>>> lights,
                         const std::string& triangle, unsigned nthreads, const PyStructure* structure,
                         const std::string& integrator, uint32_t spp, double time_limit, uint32_t seed, float aperture,
-                        float focus_distance, std::optional<nb::handle> env, float env_intensity) {
+                        float focus_distance, std::optional<nb::handle> env, float env_intensity,
+                        std::optional<std::vector<int64_t>> crop) {
   if (width == 0 || height == 0) throw nb::value_error("width and height must be at least 1");
   if (fov && !(std::isfinite(*fov) && *fov > 0.f && *fov < 180.f))
     throw nb::value_error("fov must be in (0, 180) degrees");
@@ -619,6 +620,12 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
   opt.trace.build.threads = nthreads;
   opt.trace.device = parse_device_index(nb::cast<std::string>(nb::str(device)), &opt.trace.device_index);
   if (structure) opt.structure = structure->built;
+  if (crop) {
+    const std::vector<int64_t>& c = *crop;
+    if (c.size() != 4 || std::any_of(c.begin(), c.end(), [](int64_t v) { return v < 0 || v > int64_t(UINT32_MAX); }))
+      throw nb::value_error("crop must be four pixel coordinates (x0, y0, x1, y1) >= 0");
+    opt.crop = CropWindow{uint32_t(c[0]), uint32_t(c[1]), uint32_t(c[2]), uint32_t(c[3])};
+  }
   parse_or_value_error([&] { check_render_options(opt); return 0; });
   Camera cam = scene->camera ? *scene->camera : default_camera(*scene);
   if (eye) cam.eye = vec3(*eye, "eye");
@@ -929,6 +936,7 @@ void register_module(nb::module_& m) {
         "fov"_a = nb::none(), "lights"_a = nb::none(), "triangle"_a = "watertight", "nthreads"_a = 0,
         "structure"_a = nb::none(), "integrator"_a = "whitted", "spp"_a = 0, "time"_a = 0.0, "seed"_a = 0,
         "aperture"_a = 0.f, "focus_distance"_a = 0.f, "env"_a = nb::none(), "env_intensity"_a = 1.f,
+        "crop"_a = nb::none(),
         "Renders a Scene (or a file path) as `cutrace render` does: a linear-RGB float32 NumPy array (height, "
         "width, 3). integrator 'whitted' or 'path' (path tracing with next-event estimation and MIS); spp samples "
         "per pixel (0: 1 for whitted, 64 for path); time: stop starting passes after this many seconds (0: none); "
@@ -936,7 +944,9 @@ void register_module(nb::module_& m) {
         ".hdr/.exr environment map (path) scaled by env_intensity. The camera is the scene's (or one framing it), "
         "with eye, target, up, fov (vertical, degrees) overriding; lights [(x, y, z[, intensity]), ...] replace "
         "the scene's. device: cpu, cuda:N or auto. structure: a Structure over this scene's primitives, used "
-        "instead of building `accel`. ValueError for bad options.");
+        "instead of building `accel`. crop (x0, y0, x1, y1): only the pixels x0 <= x < x1, y0 <= y < y1 of the "
+        "width x height image, an array (y1 - y0, x1 - x0, 3) equal bit for bit to that part of the full render. "
+        "ValueError for bad options.");
   m.def("write_image", &write_image_array, "path"_a, "image"_a,
         "Writes a float32 (H, W, 3) linear-RGB image: .png (8-bit sRGB) or .exr (float), atomically.");
   m.def("camera_rays", &camera_rays, "width"_a, "height"_a, "eye"_a, "target"_a,

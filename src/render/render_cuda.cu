@@ -24,13 +24,14 @@ constexpr int kTileX = 16, kTileY = 8;
 
 template <class Accel, TriangleAlgo A>
 __global__ void __launch_bounds__(kTileX * kTileY) render_kernel(PixelParams params, DeviceTrace<Accel, A> tracer,
-                                                                 uint32_t y_begin, uint32_t y_end, uint32_t s0, uint32_t s1,
+                                                                 CropWindow win, uint32_t y_begin, uint32_t y_end,
+                                                                 uint32_t s0, uint32_t s1,
                                                                  Vec3f* sum, Vec3f* albedo, Vec3f* normal, float* depth,
                                                                  uint32_t* depth_hits, unsigned long long* ray_counts) {
-  const uint32_t x = blockIdx.x * kTileX + threadIdx.x;
+  const uint32_t x = win.x0 + blockIdx.x * kTileX + threadIdx.x;
   const uint32_t y = y_begin + blockIdx.y * kTileY + threadIdx.y;
-  if (x >= params.frame.width || y >= y_end) return;
-  const size_t idx = size_t(y) * params.frame.width + x;
+  if (x >= win.x1 || y >= y_end) return;
+  const size_t idx = size_t(y - win.y0) * win.width() + (x - win.x0);  // the sums cover the window
   uint32_t count = 0;
   Vec3f l = sum[idx];
   for (uint32_t k = s0; k < s1; ++k) {
@@ -78,7 +79,8 @@ void render_cuda(const ShadingData& data, const PixelParams& host_params, const 
   auto env_marginal = cuda::to_device(data.env_marginal, "environment CDF");
   auto env_conditional = cuda::to_device(data.env_conditional, "environment CDF");
   auto env_rows = cuda::to_device(data.env_rows, "environment CDF");
-  const size_t npix = size_t(host_params.frame.width) * host_params.frame.height;
+  const CropWindow win = render_window(opt);
+  const size_t npix = size_t(win.width()) * win.height();
   auto d_sum = cuda::to_device(sum, "image");
   std::vector<unsigned long long> zero_counts(npix, 0ull);
   auto counts = cuda::to_device(zero_counts, "ray counters");
@@ -115,15 +117,15 @@ void render_cuda(const ShadingData& data, const PixelParams& host_params, const 
     L.env.row_integral = env_rows.get();
   }
 
-  const uint32_t width = params.frame.width, height = params.frame.height;
-  // bands of rows: about 1/32 of the image each, whole tiles
+  const uint32_t width = win.width(), height = win.height();
+  // bands of rows: about 1/32 of the window each, whole tiles
   const uint32_t band = std::max<uint32_t>(kTileY, (height / 32 + kTileY - 1) / kTileY * kTileY);
   double kernel_ms = 0.0;
   cuda::EventTimer timer;
   uint32_t done = 0;
   while (done < spp) {
     const uint32_t n = next_pass_samples(done, spp);
-    for (uint32_t y0 = 0; y0 < height; y0 += band) {
+    for (uint32_t y0 = 0; y0 < height; y0 += band) {  // rows of the window
       const uint32_t y1 = std::min(height, y0 + band);
       const dim3 block(kTileX, kTileY);
       const dim3 grid((width + kTileX - 1) / kTileX, (y1 - y0 + kTileY - 1) / kTileY);
@@ -132,8 +134,8 @@ void render_cuda(const ShadingData& data, const PixelParams& host_params, const 
         using Accel = typename decltype(accel_tag)::type;
         const DeviceTrace<Accel, decltype(algo_tag)::value> tracer{
             data.accel.view_as<typename Accel::View>(reinterpret_cast<const uint8_t*>(blob.get())), packed.get(), data.accel.rebase};
-        render_kernel<<<grid, block>>>(params, tracer, y0, y1, done, done + n, d_sum.get(), aov ? d_albedo.get() : nullptr,
-                                       aov ? d_normal.get() : nullptr, aov ? d_depth.get() : nullptr,
+        render_kernel<<<grid, block>>>(params, tracer, win, win.y0 + y0, win.y0 + y1, done, done + n, d_sum.get(),
+                                       aov ? d_albedo.get() : nullptr, aov ? d_normal.get() : nullptr, aov ? d_depth.get() : nullptr,
                                        aov ? d_depth_hits.get() : nullptr, counts.get());
       });
       cuda::check_launch("render kernel");

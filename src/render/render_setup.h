@@ -57,6 +57,9 @@ void dispatch_render_tracer(const BuiltAccel& accel, TriangleAlgo algo, Fn&& fn)
   });
 }
 
+/// The pixels a render computes: opt.crop, or the whole width × height image.
+CropWindow render_window(const RenderOptions& opt);
+
 /// Samples per pixel the options ask for (resolving 0 to the integrator's default).
 uint32_t resolved_spp(const RenderOptions& opt);
 

@@ -50,9 +50,8 @@ struct Accumulators {
 };
 
 template <class Trace>
-void accumulate_pixel(const PixelParams& P, const Trace& tr, uint32_t x, uint32_t y, uint32_t s0, uint32_t s1, bool aov,
-                      Accumulators& acc, uint32_t* count) {
-  const size_t idx = size_t(y) * P.frame.width + x;
+void accumulate_pixel(const PixelParams& P, const Trace& tr, uint32_t x, uint32_t y, size_t idx, uint32_t s0, uint32_t s1,
+                      bool aov, Accumulators& acc, uint32_t* count) {
   for (uint32_t k = s0; k < s1; ++k) {
     PathAov a;
     acc.sum[idx] += pixel_sample(P, tr, x, y, k, count, aov ? &a : nullptr);
@@ -69,7 +68,8 @@ void accumulate_pixel(const PixelParams& P, const Trace& tr, uint32_t x, uint32_
 
 void render_cpu(const ShadingData& data, const PixelParams& P, const RenderOptions& opt, uint32_t spp, bool aov,
                 Accumulators& acc, RenderStats& stats) {
-  const uint32_t width = P.frame.width, height = P.frame.height;
+  const CropWindow win = render_window(opt);
+  const uint32_t height = win.height();
   std::atomic<uint64_t> rays{0};
   const auto caller = std::this_thread::get_id();
   const auto t0 = Clock::now();
@@ -78,10 +78,12 @@ void render_cpu(const ShadingData& data, const PixelParams& P, const RenderOptio
     while (done < spp) {
       const uint32_t n = next_pass_samples(done, spp);
       std::atomic<uint32_t> rows_done{0};
-      parallel_for(height, 1, opt.trace.threads, [&](size_t y0, size_t y1) {
-        for (size_t y = y0; y < y1; ++y) {
+      parallel_for(height, 1, opt.trace.threads, [&](size_t row0, size_t row1) {
+        for (size_t row = row0; row < row1; ++row) {  // of the window
           uint32_t count = 0;
-          for (uint32_t x = 0; x < width; ++x) accumulate_pixel(P, tracer, x, uint32_t(y), done, done + n, aov, acc, &count);
+          for (uint32_t x = win.x0; x < win.x1; ++x)
+            accumulate_pixel(P, tracer, x, win.y0 + uint32_t(row), row * win.width() + (x - win.x0), done, done + n, aov, acc,
+                             &count);
           rays += count;
           const uint32_t r = ++rows_done;
           if (opt.progress && std::this_thread::get_id() == caller)
@@ -379,6 +381,8 @@ uint32_t next_pass_samples(uint32_t done, uint32_t spp) {
   return std::min(want, spp - done);
 }
 
+CropWindow render_window(const RenderOptions& opt) { return opt.crop ? *opt.crop : CropWindow{0, 0, opt.width, opt.height}; }
+
 uint32_t resolved_spp(const RenderOptions& opt) {
   if (opt.spp > 0) return opt.spp;
   return opt.integrator == Integrator::Path ? 64u : 1u;
@@ -392,10 +396,21 @@ Integrator parse_integrator(const std::string& s) {
 
 const char* to_string(Integrator i) { return i == Integrator::Path ? "path" : "whitted"; }
 
+void check_crop_window(const CropWindow& c, uint32_t width, uint32_t height, const char* what) {
+  if (c.x0 < c.x1 && c.y0 < c.y1 && c.x1 <= width && c.y1 <= height) return;
+  const std::string text = std::to_string(c.x0) + "," + std::to_string(c.y0) + "," + std::to_string(c.x1) + "," + std::to_string(c.y1);
+  const std::string size = std::to_string(width) + "x" + std::to_string(height);
+  if (!(c.x0 < c.x1 && c.y0 < c.y1))
+    throw Error(std::string(what) + " " + text + " (X0,Y0,X1,Y1) is empty: it needs X0 < X1 and Y0 < Y1");
+  throw Error(std::string(what) + " " + text + " (X0,Y0,X1,Y1) reaches outside the " + size + " image (X1 <= " +
+              std::to_string(width) + ", Y1 <= " + std::to_string(height) + ")");
+}
+
 void check_render_options(const RenderOptions& opt) {
   if (opt.width == 0 || opt.height == 0 || opt.width > 32768 || opt.height > 32768)
     throw Error("image size " + std::to_string(opt.width) + "x" + std::to_string(opt.height) +
                 " is out of range (1..32768 on each side)");
+  if (opt.crop) check_crop_window(*opt.crop, opt.width, opt.height);
   const int depth_limit = opt.integrator == Integrator::Path ? kMaxPathDepth : kMaxRenderDepth;
   if (opt.max_depth < 0 || opt.max_depth > depth_limit)
     throw Error("max_depth " + std::to_string(opt.max_depth) + " is out of range (0.." + std::to_string(depth_limit) +
@@ -472,7 +487,8 @@ Image render(const Scene& scene, const RenderOptions& opt, RenderStats* stats_ou
   const PixelParams params = make_pixel_params(data, frame, opt);
   const uint32_t spp = resolved_spp(opt);
   const bool aov = opt.aov_albedo || opt.aov_normal || opt.aov_depth;
-  const size_t npix = size_t(frame.width) * frame.height;
+  const CropWindow win = render_window(opt);
+  const size_t npix = size_t(win.width()) * win.height();
   Accumulators acc;
   acc.sum.assign(npix, Vec3f(0.f));
   if (aov) {
@@ -487,16 +503,16 @@ Image render(const Scene& scene, const RenderOptions& opt, RenderStats* stats_ou
     render_cuda(data, params, opt, spp, aov, acc.sum, acc.albedo, acc.normal, acc.depth, acc.depth_hits, stats);
   else
     render_cpu(data, params, opt, spp, aov, acc, stats);
-  Image img(frame.width, frame.height);
+  Image img(win.width(), win.height());
   const float inv = stats.spp > 0 ? 1.f / float(stats.spp) : 0.f;
   for (size_t i = 0; i < npix; ++i) img.pixels[i] = acc.sum[i] * inv;
   if (aov) {
     if (opt.aov_albedo) {
-      *opt.aov_albedo = Image(frame.width, frame.height);
+      *opt.aov_albedo = Image(win.width(), win.height());
       for (size_t i = 0; i < npix; ++i) opt.aov_albedo->pixels[i] = acc.albedo[i] * inv;
     }
     if (opt.aov_normal) {
-      *opt.aov_normal = Image(frame.width, frame.height);
+      *opt.aov_normal = Image(win.width(), win.height());
       for (size_t i = 0; i < npix; ++i) opt.aov_normal->pixels[i] = acc.normal[i] * inv;
     }
     if (opt.aov_depth) {

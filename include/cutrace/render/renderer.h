@@ -15,8 +15,22 @@
 
 namespace cutrace {
 
+/// A rectangle of pixels of a width × height image: x0 <= x < x1, y0 <= y < y1.
+struct CropWindow {
+  uint32_t x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  CT_HD uint32_t width() const { return x1 - x0; }
+  CT_HD uint32_t height() const { return y1 - y0; }
+};
+
 struct RenderOptions {
   uint32_t width = 640, height = 480;
+  /// When set, only this window of the width × height image is rendered and returned (the image
+  /// and the AOVs are crop.width() × crop.height()); every pixel is the one the full render gives
+  /// there, bit for bit (its samples depend only on the seed, the pixel and the sample index), so
+  /// tiles rendered apart assemble into the full frame (docs/distributed.md). It must lie inside
+  /// the image and not be empty. With a time limit a window may stop after other passes than the
+  /// full image would.
+  std::optional<CropWindow> crop;
   Integrator integrator = Integrator::Whitted;
   /// Whitted: reflection/refraction depth, 0..kMaxRenderDepth. Path: bounces, 0..kMaxPathDepth
   /// (0: emitters and the environment seen directly).
@@ -60,6 +74,10 @@ struct RenderStats {
 /// "whitted" | "path"; throws cutrace::Error naming the choices otherwise.
 Integrator parse_integrator(const std::string& s);
 const char* to_string(Integrator i);
+
+/// Throws cutrace::Error unless `crop` is non-empty and inside a width × height image; the message
+/// names the window as `what` (the option it came from).
+void check_crop_window(const CropWindow& crop, uint32_t width, uint32_t height, const char* what = "crop window");
 
 /// Throws cutrace::Error for options out of range (size, depth, spp, time, lens, environment
 /// intensity, features the integrator lacks); render() calls it first.
