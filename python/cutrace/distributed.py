@@ -7,13 +7,16 @@ workers where there is none, each loading the scene — or a saved structure —
     ray.init()                     # a local cluster; ray.init(address="auto") or RAY_ADDRESS joins one
     cd.render_frames("scene.obj", "cameras.json", output="out/frame_%05d.exr")
 
-``WorkerPool`` keeps its workers between calls (``render_frames``, ``iter_frames``, ``trace_rays``,
-``iter_rays``); the module functions of the same names make a pool for one call. Work is handed out
-one item at a time (a frame, or a shard of rays) to whichever worker is free, so faster workers
-take more. A worker that dies is restarted by Ray (``max_restarts``) and its tasks re-run
+``WorkerPool`` keeps its workers between calls (``render_frames``, ``iter_frames``, ``render_tiles``,
+``iter_tiles``, ``trace_rays``, ``iter_rays``); the module functions of the same names make a pool
+for one call. Work is handed out one item at a time (a frame, a tile of one frame, or a shard of
+rays) to whichever worker is free, so faster workers take more. A worker that dies is restarted by Ray (``max_restarts``) and its tasks re-run
 (``max_task_retries``); a task that still fails with its worker is submitted again, to any worker,
-up to ``retries`` times. Results are exactly those of one process: each frame or shard is computed
-by the same deterministic code whichever worker runs it, and they are put back in input order.
+up to ``retries`` times. Results are exactly those of one process: each frame, tile or shard is
+computed by the same deterministic code whichever worker runs it, and they are put back in input
+order. A tile is a crop window of the frame (``cutrace.render(..., crop=...)``), whose pixels are
+bit for bit those of the full render: a pixel's samples depend only on the seed, the pixel and the
+sample index.
 
 Frames written to a folder (``output`` pattern) are written atomically by the worker (temporary
 file + rename), and frames whose file already exists are skipped, so a rerun after an interruption
@@ -32,7 +35,8 @@ from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
-__all__ = ["WorkerPool", "load_cameras", "render_frames", "iter_frames", "trace_rays", "iter_rays", "frame_path"]
+__all__ = ["WorkerPool", "load_cameras", "render_frames", "iter_frames", "render_tiles", "iter_tiles", "tile_windows",
+           "trace_rays", "iter_rays", "frame_path"]
 
 Progress = Callable[[int, int], None]
 
@@ -100,8 +104,20 @@ def frame_path(pattern: str, index: int) -> str:
     return pattern % index
 
 
-def _render_kwargs(camera: dict, options: dict) -> dict:
+def tile_windows(width: int, height: int, tile: int | tuple[int, int] = 128) -> list[tuple[int, int, int, int]]:
+    """The tiles of a width x height image, row by row: crop windows (x0, y0, x1, y1) of `tile`
+    pixels square (or (tile width, tile height)); the last column and row are narrower where the
+    tile size does not divide the image."""
+    tw, th = (tile, tile) if isinstance(tile, int) else tuple(tile)
+    if not all(isinstance(v, int) and v >= 1 for v in (width, height, tw, th)):
+        raise ValueError(f"image size and tile size must be positive integers, got {width}x{height} and {tile!r}")
+    return [(x, y, min(width, x + tw), min(height, y + th)) for y in range(0, height, th) for x in range(0, width, tw)]
+
+
+def _render_kwargs(camera: dict | None, options: dict) -> dict:
     kw = dict(options)
+    if camera is None:  # the scene's camera
+        return kw
     kw.update(eye=camera["eye"], target=camera["target"], up=camera["up"], fov=camera["vfov"])
     if "light" in camera:
         kw["lights"] = [camera["light"]]
@@ -138,6 +154,12 @@ class _Worker:
             self._cutrace.write_image(path, img)
             return index, path, time.perf_counter() - t0
         return index, img, time.perf_counter() - t0
+
+    def render_tile(self, window: tuple, camera: dict | None, options: dict):
+        t0 = time.perf_counter()
+        img = self._cutrace.render(self.scene, structure=self.structure, device=self.device, nthreads=self.threads,
+                                   crop=window, **_render_kwargs(camera, options))
+        return window, img, time.perf_counter() - t0
 
     def trace(self, rays, start: int, stop: int, any_hit: bool):
         t0 = time.perf_counter()
@@ -283,6 +305,50 @@ class WorkerPool:
             images[i] = img
         return images
 
+    # -- tiles of one frame
+
+    def iter_tiles(self, camera: dict | None = None, *, width: int = 640, height: int = 480,
+                   tile: int | tuple[int, int] = 128, progress: Progress | None = None,
+                   **render_options) -> Iterator[tuple[tuple[int, int, int, int], Any]]:
+        """Renders one frame as tiles (tile_windows) spread over the workers and yields
+        ((x0, y0, x1, y1), tile image) as tiles complete; each tile holds exactly the full render's
+        pixels there. camera: a camera-path entry (eye, target, vfov, optional up and light), or None
+        for the scene's camera. Other keyword arguments go to cutrace.render (integrator, spp, seed,
+        max_depth, ...); a time limit is refused, since each tile would stop after its own passes."""
+        cam = None if camera is None else load_cameras([camera])[0]
+        if render_options.get("time"):
+            raise ValueError("time: a time limit stops each tile after its own passes, so the tiles would not form "
+                             "one image; give spp instead")
+        if "crop" in render_options:
+            raise ValueError("crop: the tiles are the crop windows; render a crop with cutrace.render")
+        options = dict(render_options, width=width, height=height)
+        windows = tile_windows(width, height, tile)
+        submit = lambda actor, w: actor.render_tile.remote(w, cam, options)  # noqa: E731
+        for window, img, _ in self._run(windows, submit, progress):
+            yield window, img
+
+    def render_tiles(self, camera: dict | None = None, *, output: str | os.PathLike | None = None, width: int = 640,
+                     height: int = 480, skip_existing: bool = True, **kwargs):
+        """iter_tiles, merged: the frame (height, width, 3) float32, byte for byte what cutrace.render
+        gives in one process — or with `output` (.png or .exr) its path, the frame written
+        atomically once every tile is in (and not rendered again when the file exists)."""
+        if output is not None:
+            output = os.path.abspath(os.fspath(output))
+            if not output.lower().endswith((".png", ".exr")):
+                raise ValueError(f"output '{output}': the image format follows the extension, .png or .exr")
+            if skip_existing and os.path.exists(output):
+                return output
+            os.makedirs(os.path.dirname(output), exist_ok=True)  # before the work, not after it
+        frame = np.empty((height, width, 3), np.float32)
+        for (x0, y0, x1, y1), img in self.iter_tiles(camera, width=width, height=height, **kwargs):
+            frame[y0:y1, x0:x1] = img
+        if output is None:
+            return frame
+        import cutrace
+
+        cutrace.write_image(output, frame)  # temporary file + rename
+        return output
+
     # -- rays
 
     def iter_rays(self, rays, *, shard_rays: int = 1 << 18, any_hit: bool = False,
@@ -331,6 +397,18 @@ def iter_frames(scene, cameras, **kwargs) -> Iterator[tuple[int, Any]]:
     """WorkerPool(scene, ...).iter_frames(cameras, ...) for one call, streaming."""
     with WorkerPool(scene, **_pool_kwargs(kwargs)) as pool:
         yield from pool.iter_frames(cameras, **kwargs)
+
+
+def render_tiles(scene, camera=None, **kwargs):
+    """WorkerPool(scene, ...).render_tiles(camera, ...) for one call: one frame rendered as tiles."""
+    with WorkerPool(scene, **_pool_kwargs(kwargs)) as pool:
+        return pool.render_tiles(camera, **kwargs)
+
+
+def iter_tiles(scene, camera=None, **kwargs) -> Iterator[tuple[tuple[int, int, int, int], Any]]:
+    """WorkerPool(scene, ...).iter_tiles(camera, ...) for one call, streaming."""
+    with WorkerPool(scene, **_pool_kwargs(kwargs)) as pool:
+        yield from pool.iter_tiles(camera, **kwargs)
 
 
 def trace_rays(scene, rays, **kwargs):

@@ -164,3 +164,88 @@ def test_bad_cameras_and_patterns_are_refused_before_any_work(tmp_path):
     with pytest.raises(ValueError, match="integer conversion"):
         cd.frame_path("out/frame.exr", 3)
     assert cd.frame_path("f_%04d.png", 12) == "f_0012.png"
+
+
+# ---- tiles of one frame
+
+
+def path_options():
+    """A path-traced frame with several samples per pixel and a thin lens: every sampler dimension used."""
+    return dict(integrator="path", spp=4, seed=9, max_depth=4, aperture=0.02)
+
+
+def test_tile_windows_cover_the_image_once():
+    for w, h, tile in [(40, 30, (16, 8)), (7, 5, 1), (5, 3, 64), (64, 32, 32)]:
+        cover = np.zeros((h, w), np.int32)
+        for x0, y0, x1, y1 in cd.tile_windows(w, h, tile):
+            assert 0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h
+            cover[y0:y1, x0:x1] += 1
+        assert (cover == 1).all()
+    assert cd.tile_windows(40, 30, (16, 8))[:3] == [(0, 0, 16, 8), (16, 0, 32, 8), (32, 0, 40, 8)]
+    assert len(cd.tile_windows(7, 5, 1)) == 35
+    for bad in [(0, 5, 4), (5, 5, 0), (5, 5, (4, -1))]:
+        with pytest.raises(ValueError, match="positive integers"):
+            cd.tile_windows(*bad)
+
+
+def test_tiles_merged_equal_a_single_process_png_and_exr(pool, tmp_path):
+    cam = cameras(3)[1]  # with a light
+    opts = path_options()
+    seen = []
+    got = pool.render_tiles(cam, width=W, height=H, tile=(16, 8), progress=lambda d, t: seen.append((d, t)), **opts)
+    c = cd.load_cameras([cam])[0]
+    ref = cutrace.render(cutrace.load("demo"), W, H, device="cpu", eye=c["eye"], target=c["target"], up=c["up"],
+                         fov=c["vfov"], lights=[c["light"]], **opts)
+    assert got.shape == (H, W, 3) and got.tobytes() == ref.tobytes()
+    n = len(cd.tile_windows(W, H, (16, 8)))  # 3 x 4, the last column and row narrower
+    assert n == 12 and seen[0] == (0, n) and seen[-1] == (n, n)
+    for ext in ("png", "exr"):
+        path = pool.render_tiles(cam, output=tmp_path / "out" / f"frame.{ext}", width=W, height=H, tile=(16, 8), **opts)
+        cutrace.write_image(tmp_path / f"ref.{ext}", ref)
+        assert open(path, "rb").read() == (tmp_path / f"ref.{ext}").read_bytes()
+    assert sorted(os.listdir(tmp_path / "out")) == ["frame.exr", "frame.png"]  # no temporary files left
+    before = os.stat(path).st_mtime_ns
+    calls = []
+    assert pool.render_tiles(cam, output=path, width=W, height=H, progress=lambda d, t: calls.append(d), **opts) == path
+    assert os.stat(path).st_mtime_ns == before and calls == []  # there already: nothing rendered
+
+
+def test_one_pixel_tiles_and_the_scenes_camera(pool):
+    w, h = 7, 5
+    got = dict(pool.iter_tiles(None, width=w, height=h, tile=1))
+    assert len(got) == w * h and all(t.shape == (1, 1, 3) for t in got.values())
+    ref = cutrace.render(cutrace.load("demo"), w, h, device="cpu")
+    merged = pool.render_tiles(width=w, height=h, tile=(1, 1))
+    assert merged.tobytes() == ref.tobytes()
+    for (x0, y0, _, _), t in got.items():
+        assert t.tobytes() == ref[y0, x0].tobytes()
+
+
+def test_tiles_with_a_worker_killed_mid_run_complete_identically(pool):
+    victim = ray.get(pool._actors[1].info.remote())["pid"]
+    killed = []
+
+    def kill_after_first(done, total):
+        if done == 1 and not killed:
+            os.kill(victim, signal.SIGKILL)
+            killed.append(victim)
+
+    opts = path_options()
+    got = pool.render_tiles(width=W, height=H, tile=(8, 6), progress=kill_after_first, **opts)
+    assert killed == [victim]
+    ref = cutrace.render(cutrace.load("demo"), W, H, device="cpu", **opts)
+    assert got.tobytes() == ref.tobytes()
+    pids = {w["pid"] for w in ray.get([a.info.remote() for a in pool._actors])}
+    assert victim not in pids and len(pids) == 2
+
+
+def test_tiles_refuse_a_time_limit_a_crop_and_unknown_formats(pool, tmp_path):
+    with pytest.raises(ValueError, match="time limit"):
+        pool.render_tiles(width=W, height=H, integrator="path", spp=4, time=1.0)
+    with pytest.raises(ValueError, match="the tiles are the crop windows"):
+        pool.render_tiles(width=W, height=H, crop=(0, 0, 4, 4))
+    with pytest.raises(ValueError, match=r"\.png or \.exr"):
+        pool.render_tiles(width=W, height=H, output=tmp_path / "frame.bmp")
+    with pytest.raises(ValueError, match="missing 'vfov'"):
+        pool.render_tiles({"eye": [0, 0, 3], "target": [0, 0, 0]}, width=W, height=H)
+    assert not os.listdir(tmp_path)

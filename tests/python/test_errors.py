@@ -128,6 +128,13 @@ def test_render_bad_arguments():
         cutrace.render("demo", 8, 8, device="cpu", max_depth=99)
     with pytest.raises(ValueError, match="3 components"):
         cutrace.render("demo", 8, 8, device="cpu", eye=[1, 2])
+    with pytest.raises(ValueError, match=r"crop window 0,0,9,8 \(X0,Y0,X1,Y1\) reaches outside the 8x8 image"):
+        cutrace.render("demo", 8, 8, device="cpu", crop=(0, 0, 9, 8))
+    with pytest.raises(ValueError, match=r"crop window 2,1,2,5 \(X0,Y0,X1,Y1\) is empty"):
+        cutrace.render("demo", 8, 8, device="cpu", crop=(2, 1, 2, 5))
+    for bad in [(1, 2, 3), (-1, 0, 4, 4)]:
+        with pytest.raises(ValueError, match="crop must be four pixel coordinates"):
+            cutrace.render("demo", 8, 8, device="cpu", crop=bad)
 
 
 # ---- hostile input (issue 12)

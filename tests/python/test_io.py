@@ -61,6 +61,14 @@ def test_render_returns_an_image(tmp_path):
         cutrace.write_image(tmp_path / "demo.bmp", img)
 
 
+def test_render_crop_is_that_window_of_the_full_render():
+    full = cutrace.render("demo", 37, 23, device="cpu", integrator="path", spp=3, seed=2)
+    for x0, y0, x1, y1 in [(0, 0, 37, 23), (5, 3, 37, 23), (36, 22, 37, 23), (0, 11, 37, 12), (8, 0, 20, 9)]:
+        tile = cutrace.render("demo", 37, 23, device="cpu", integrator="path", spp=3, seed=2, crop=(x0, y0, x1, y1))
+        assert tile.shape == (y1 - y0, x1 - x0, 3)
+        assert tile.tobytes() == np.ascontiguousarray(full[y0:y1, x0:x1]).tobytes()
+
+
 def test_render_matches_the_cli(tmp_path):
     img = cutrace.render("demo", 40, 30, device="cpu")
     exr = tmp_path / "cli.exr"
