@@ -206,6 +206,9 @@ class WorkerPool:
         if workers < 1:
             raise ValueError("workers must be at least 1")
         self.device = "cuda:0" if use_gpu else "cpu"
+        #: the last call's timing: tasks, wall-clock seconds, and the seconds the workers spent inside
+        #: cutrace for them (the rest of workers x seconds is Ray's round trips and idle workers)
+        self.last_run: dict = {"tasks": 0, "seconds": 0.0, "task_seconds": 0.0}
         self.retries = retries
         self.in_flight = max(1, in_flight)
         opts: dict[str, Any] = {"num_cpus": threads_per_worker, "max_restarts": max_restarts,
@@ -243,6 +246,8 @@ class WorkerPool:
         load = {i: 0 for i in range(len(self._actors))}
         attempts: dict = {}
         done, total = 0, len(items)
+        t0 = time.perf_counter()
+        self.last_run = {"tasks": total, "seconds": 0.0, "task_seconds": 0.0}
         if progress:
             progress(0, total)
         while pending or inflight:
@@ -267,6 +272,8 @@ class WorkerPool:
                 except ray.exceptions.RayTaskError as e:  # the engine refused (bad camera, ...): no retry
                     raise e.as_instanceof_cause() from None
                 done += 1
+                self.last_run["task_seconds"] += result[-1]  # every worker method returns its seconds last
+                self.last_run["seconds"] = time.perf_counter() - t0
                 if progress:
                     progress(done, total)
                 yield result

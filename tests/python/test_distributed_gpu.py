@@ -1,5 +1,6 @@
 """cutrace.distributed on the GPU: two Ray workers sharing one GPU (gpus_per_worker=0.5) render
-frames and trace ray shards exactly as one process does on that GPU. Skipped without a CUDA device."""
+frames, render one frame as tiles and trace ray shards exactly as one process does on that GPU.
+Skipped without a CUDA device."""
 
 import numpy as np
 import pytest
@@ -26,6 +27,12 @@ def test_two_workers_sharing_one_gpu_equal_one_process():
                 ref = cutrace.render(scene, 96, 64, device="cuda", eye=c["eye"], target=c["target"], up=c["up"],
                                      fov=c["vfov"])
                 assert g.tobytes() == ref.tobytes()
+            opts = dict(integrator="path", spp=8, seed=3, max_depth=4)
+            tiled = pool.render_tiles(cams[2], width=96, height=64, tile=(40, 24), **opts)  # 3 x 3, edges narrower
+            c = cd.load_cameras(cams)[2]
+            ref = cutrace.render(scene, 96, 64, device="cuda", eye=c["eye"], target=c["target"], up=c["up"],
+                                 fov=c["vfov"], **opts)
+            assert tiled.tobytes() == ref.tobytes()
             rng = np.random.default_rng(1)
             rays = np.zeros((50000, 8), np.float32)
             rays[:, 0:3] = [0.0, 0.0, 3.0]
