@@ -87,8 +87,8 @@ def main():
     ap.add_argument("--tile-frame", default="640x480", help="size of the frame rendered as tiles")
     ap.add_argument("--tile", type=int, default=128, help="tile side in pixels")
     ap.add_argument("--tile-spp", type=int, default=4, help="samples per pixel of the tiled frame (path tracer)")
-    ap.add_argument("--rays", type=int, default=1 << 20)
-    ap.add_argument("--shard-rays", type=int, default=1 << 14)
+    ap.add_argument("--rays", type=int, default=1 << 22)
+    ap.add_argument("--shard-rays", type=int, default=1 << 16)
     ap.add_argument("--tasks", type=int, default=200, help="one-ray tasks timed for the per-task overhead")
     ap.add_argument("--budget-s", type=float, default=200.0,
                     help="start no further worker count after this many seconds (records so far are kept)")

@@ -474,14 +474,23 @@ def distributed_section(folder):
     lines = ["## Distributed: frames/s and rays/s against Ray workers", "",
              "`bench/distributed_scaling.py`: a local Ray cluster, workers of one CPU thread each (or one per GPU),",
              "the scene loaded once per worker; `single_process` is the same work in one process without Ray, one",
-             "thread. `task_overhead` traces one ray per task: the time per task is Ray's round trip plus",
-             "cutrace's call. Each run's machine, commit and date are in its rows, with the machine's 1-minute load",
-             "average: on a shared machine (load far above its cores) rates vary by up to 2x from run to run, which",
-             "is larger than the difference between one process and one worker.", ""]
+             "thread (`single_process_frame`: the tiled frame rendered whole; `single_process_tiles`: its tiles one",
+             "by one). `tiles` renders one frame as crop windows (path tracer) spread over the workers.",
+             "`task_overhead` traces one ray per task: the time per task is Ray's round trip plus cutrace's call.",
+             "`in cutrace`: the workers' seconds inside cutrace over workers × wall-clock seconds. Each run's",
+             "machine, commit and date are in its rows, with the machine's 1-minute load average: on a shared",
+             "machine (load far above its cores) rates vary by up to 2x from run to run.", ""]
     rows = []
     for r in recs:
         rate = r.get("rate")
-        extra = f"{r['ms_per_task']:.2f} ms/task" if "ms_per_task" in r else ""
+        notes = []
+        if "ms_per_task" in r:
+            notes.append(f"{r['ms_per_task']:.2f} ms/task")
+        if "tiles" in r:
+            notes.append(f"{r['tile_frame']} in {r['tiles']} tiles of {r['tile']} px, {r['spp']} spp")
+        if r.get("task_seconds") and r["workers"] and r["kind"] != "task_overhead":
+            notes.append(f"{100 * r['task_seconds'] / (r['seconds'] * r['workers']):.0f}% in cutrace")
+        extra = "; ".join(notes)
         rows.append([r["date"][:10], r["commit"], r["host"], f"{r['cores']}", r["device"], r["scene"], r["kind"],
                      str(r["workers"]), str(r["items"]), f"{r['seconds']:.3f}",
                      "" if rate is None else (f"{rate:.3g}"), extra, str(r.get("loadavg_1min", ""))])
