@@ -32,7 +32,6 @@ import os
 import platform
 import socket
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -93,7 +92,6 @@ def main():
     ap.add_argument("--budget-s", type=float, default=200.0,
                     help="start no further worker count after this many seconds (records so far are kept)")
     ap.add_argument("--out", required=True)
-    ap.add_argument("--single-process-only", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     t_start = time.perf_counter()
     width, height = (int(x) for x in a.size.split("x"))
@@ -123,18 +121,6 @@ def main():
         out.write(line + "\n")
         out.flush()
 
-    if not a.single_process_only:
-        # The baseline runs in a process of its own session, as Ray's workers do: where the kernel
-        # groups processes by session for scheduling (autogroup), a busy machine gives every session
-        # an equal share, and a baseline run in this session would compete with whatever else it holds.
-        subprocess.run([sys.executable, os.path.abspath(__file__), *sys.argv[1:], "--single-process-only"], check=True,
-                       start_new_session=True)
-        work = dict(scene_path=scene_path, cams=cams, rays=rays, size=(width, height), tile_frame=(tw, th),
-                    tile_cam=tile_cam, tile_opts=tile_opts, tile_settings=tile_settings, windows=windows)
-        run_workers(a, work, record, t_start)
-        out.close()
-        print(f"total {time.perf_counter() - t_start:.1f} s", flush=True)
-        return
     # single process, no Ray: the baseline (one thread, as one worker has)
     st = cutrace.Structure.build(sc, accel="bvh", nthreads=1)
     dev = "cuda" if a.device == "cuda" else "cpu"
@@ -159,7 +145,11 @@ def main():
     st.closest_hit(rays, device=dev, nthreads=1)
     dt = time.perf_counter() - t0
     record(kind="single_process_rays", workers=0, items=len(rays), seconds=dt, rate=len(rays) / dt)
+    work = dict(scene_path=scene_path, cams=cams, rays=rays, size=(width, height), tile_frame=(tw, th),
+                tile_cam=tile_cam, tile_opts=tile_opts, tile_settings=tile_settings, windows=windows)
+    run_workers(a, work, record, t_start)
     out.close()
+    print(f"total {time.perf_counter() - t_start:.1f} s", flush=True)
 
 
 def run_workers(a, work, record, t_start):
