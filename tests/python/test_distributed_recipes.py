@@ -6,8 +6,13 @@ and the Ray script on a local cluster. Together each must write exactly the fram
 
 import json
 import os
+import shutil
+import signal
+import socket
 import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 import yaml
@@ -32,11 +37,11 @@ def write_cameras(folder: Path, n: int = 5) -> Path:
     return path
 
 
-def one_run(scene: str, cameras: Path, folder: Path) -> dict:
+def one_run(scene: str, cameras: Path, folder: Path, size=tuple(SIZE)) -> dict:
     """The reference: every frame by one `cutrace render --frames` process."""
     folder.mkdir()
     subprocess.run([str(executable()), "render", scene, "--frames", str(cameras), "-q", "-o",
-                    str(folder / "frame_%05d.exr"), *SIZE], check=True)
+                    str(folder / "frame_%05d.exr"), *size], check=True)
     return {p.name: p.read_bytes() for p in folder.iterdir()}
 
 
@@ -94,3 +99,67 @@ def test_ray_script_on_a_local_cluster_matches_one_run(tmp_path):
     subprocess.run([sys.executable, str(EXAMPLES / "ray_render_frames.py"), "demo", str(cams),
                     str(out / "frame_%05d.exr"), "24x16"], env=env, check=True, timeout=600)
     assert frames_in(out) == want
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_ray_script_on_a_started_cluster_matches_one_run(tmp_path):
+    """The cluster recipe: `ray start --head` on this node, then the script with RAY_ADDRESS (a
+    one-node cluster: what differs from the local case is only how the driver finds the cluster).
+    The head's environment must let its workers import cutrace (installed, or PYTHONPATH)."""
+    cams = write_cameras(tmp_path)
+    want = one_run("demo", cams, tmp_path / "ref")
+    port = free_port()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(cutrace.__file__).parents[1]),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    # a short temporary folder: Ray's socket paths inside it must stay under the 107 bytes of a Unix socket
+    temp = tempfile.mkdtemp(prefix="ctray")
+    log = open(tmp_path / "head.log", "w")
+    # --block keeps the head in a process group of its own: ended below by its id, nothing else touched
+    head = subprocess.Popen(["ray", "start", "--head", "--block", f"--port={port}", "--num-cpus=2",
+                             "--include-dashboard=false", "--disable-usage-stats", f"--temp-dir={temp}",
+                             "--object-store-memory=100000000"],
+                            env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        for _ in range(120):  # the head takes a few seconds to listen
+            assert head.poll() is None, "ray start --head exited: " + (tmp_path / "head.log").read_text()[-2000:]
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.5)
+        time.sleep(3)  # the head's other services start after its control store listens
+        out = tmp_path / "frames"
+        run = subprocess.run([sys.executable, str(EXAMPLES / "ray_render_frames.py"), "demo", str(cams),
+                              str(out / "frame_%05d.exr"), "24x16"], env=dict(env, RAY_ADDRESS=f"127.0.0.1:{port}"),
+                             capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr[-2000:]
+        assert frames_in(out) == want
+    finally:
+        if head.poll() is None:
+            os.killpg(head.pid, signal.SIGTERM)
+            try:
+                head.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                os.killpg(head.pid, signal.SIGKILL)
+        log.close()
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def test_readme_ray_example_runs_as_written(tmp_path):
+    """The README's two lines, run in a folder holding a scene.obj and a cameras.json."""
+    readme = (REPO / "README.md").read_text()
+    section = readme[readme.index("## Beyond one machine"):]
+    code = section[section.index("```python\n") + len("```python\n"):]
+    code = code[:code.index("```")]
+    assert len(code.strip().splitlines()) == 2 and "ray.init()" in code
+    (tmp_path / "scene.obj").write_text(CUBE_OBJ)
+    cams = write_cameras(tmp_path)
+    want = one_run(str(tmp_path / "scene.obj"), cams, tmp_path / "ref", size=())  # the default 640x480
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(cutrace.__file__).parents[1]),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, check=True, timeout=600)
+    assert frames_in(tmp_path / "out") == want
