@@ -10,9 +10,9 @@ workers where there is none, each loading the scene — or a saved structure —
 ``WorkerPool`` keeps its workers between calls (``render_frames``, ``iter_frames``, ``render_tiles``,
 ``iter_tiles``, ``trace_rays``, ``iter_rays``); the module functions of the same names make a pool
 for one call. Work is handed out one item at a time (a frame, a tile of one frame, or a shard of
-rays) to whichever worker is free, so faster workers take more. A worker that dies is restarted by Ray (``max_restarts``) and its tasks re-run
-(``max_task_retries``); a task that still fails with its worker is submitted again, to any worker,
-up to ``retries`` times. Results are exactly those of one process: each frame, tile or shard is
+rays) to whichever worker is free, so faster workers take more. A worker that dies is restarted by
+Ray (``max_restarts``) and its tasks re-run (``max_task_retries``); a task that still fails with its
+worker is submitted again, to any worker, up to ``retries`` times. Results are exactly those of one process: each frame, tile or shard is
 computed by the same deterministic code whichever worker runs it, and they are put back in input
 order. A tile is a crop window of the frame (``cutrace.render(..., crop=...)``), whose pixels are
 bit for bit those of the full render: a pixel's samples depend only on the seed, the pixel and the
@@ -112,6 +112,17 @@ def tile_windows(width: int, height: int, tile: int | tuple[int, int] = 128) -> 
     if not all(isinstance(v, int) and v >= 1 for v in (width, height, tw, th)):
         raise ValueError(f"image size and tile size must be positive integers, got {width}x{height} and {tile!r}")
     return [(x, y, min(width, x + tw), min(height, y + th)) for y in range(0, height, th) for x in range(0, width, tw)]
+
+
+def _tile_job(camera: dict | None, width: int, height: int, tile, render_options: dict) -> tuple:
+    """The checked camera, render options and tile windows of a tiled frame; ValueError first."""
+    cam = None if camera is None else load_cameras([camera])[0]
+    if render_options.get("time"):
+        raise ValueError("time: a time limit stops each tile after its own passes, so the tiles would not form "
+                         "one image; give spp instead")
+    if "crop" in render_options:
+        raise ValueError("crop: the tiles are the crop windows; render a crop with cutrace.render")
+    return cam, dict(render_options, width=width, height=height), tile_windows(width, height, tile)
 
 
 def _render_kwargs(camera: dict | None, options: dict) -> dict:
@@ -322,23 +333,22 @@ class WorkerPool:
         pixels there. camera: a camera-path entry (eye, target, vfov, optional up and light), or None
         for the scene's camera. Other keyword arguments go to cutrace.render (integrator, spp, seed,
         max_depth, ...); a time limit is refused, since each tile would stop after its own passes."""
-        cam = None if camera is None else load_cameras([camera])[0]
-        if render_options.get("time"):
-            raise ValueError("time: a time limit stops each tile after its own passes, so the tiles would not form "
-                             "one image; give spp instead")
-        if "crop" in render_options:
-            raise ValueError("crop: the tiles are the crop windows; render a crop with cutrace.render")
-        options = dict(render_options, width=width, height=height)
-        windows = tile_windows(width, height, tile)
+        job = _tile_job(camera, width, height, tile, render_options)  # checked before the first tile
+        yield from self._tiles(job, progress)
+
+    def _tiles(self, job: tuple, progress: Progress | None) -> Iterator[tuple[tuple[int, int, int, int], Any]]:
+        cam, options, windows = job
         submit = lambda actor, w: actor.render_tile.remote(w, cam, options)  # noqa: E731
         for window, img, _ in self._run(windows, submit, progress):
             yield window, img
 
     def render_tiles(self, camera: dict | None = None, *, output: str | os.PathLike | None = None, width: int = 640,
-                     height: int = 480, skip_existing: bool = True, **kwargs):
+                     height: int = 480, tile: int | tuple[int, int] = 128, skip_existing: bool = True,
+                     progress: Progress | None = None, **render_options):
         """iter_tiles, merged: the frame (height, width, 3) float32, byte for byte what cutrace.render
         gives in one process — or with `output` (.png or .exr) its path, the frame written
         atomically once every tile is in (and not rendered again when the file exists)."""
+        job = _tile_job(camera, width, height, tile, render_options)
         if output is not None:
             output = os.path.abspath(os.fspath(output))
             if not output.lower().endswith((".png", ".exr")):
@@ -347,7 +357,7 @@ class WorkerPool:
                 return output
             os.makedirs(os.path.dirname(output), exist_ok=True)  # before the work, not after it
         frame = np.empty((height, width, 3), np.float32)
-        for (x0, y0, x1, y1), img in self.iter_tiles(camera, width=width, height=height, **kwargs):
+        for (x0, y0, x1, y1), img in self._tiles(job, progress):
             frame[y0:y1, x0:x1] = img
         if output is None:
             return frame

@@ -240,10 +240,13 @@ def test_tiles_with_a_worker_killed_mid_run_complete_identically(pool):
 
 
 def test_tiles_refuse_a_time_limit_a_crop_and_unknown_formats(pool, tmp_path):
+    out = tmp_path / "out" / "frame.exr"
     with pytest.raises(ValueError, match="time limit"):
-        pool.render_tiles(width=W, height=H, integrator="path", spp=4, time=1.0)
+        pool.render_tiles(width=W, height=H, integrator="path", spp=4, time=1.0, output=out)
     with pytest.raises(ValueError, match="the tiles are the crop windows"):
-        pool.render_tiles(width=W, height=H, crop=(0, 0, 4, 4))
+        pool.render_tiles(width=W, height=H, crop=(0, 0, 4, 4), output=out)
+    with pytest.raises(ValueError, match="positive integers"):
+        pool.render_tiles(width=-4, height=H, output=out)
     with pytest.raises(ValueError, match=r"\.png or \.exr"):
         pool.render_tiles(width=W, height=H, output=tmp_path / "frame.bmp")
     with pytest.raises(ValueError, match="missing 'vfov'"):
