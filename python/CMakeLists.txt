@@ -27,7 +27,8 @@ target_link_libraries(cutrace_py_cuda PRIVATE cutrace_lib)
 set_target_properties(cutrace_py_cuda PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 nanobind_add_module(_cutrace NB_STATIC NOMINSIZE
-                    src/module.cpp src/arrays.cpp src/geometry_scene.cpp src/cpu_queries.cpp src/structures.cpp)
+                    src/module.cpp src/arrays.cpp src/geometry_scene.cpp src/cpu_queries.cpp src/structures.cpp
+                    src/instances.cpp)
 # Debian's libz.a is not position-independent: the module takes zlib from the shared library, placed
 # right after the library that uses it (cutrace_third_party, in CUTRACE_LINK_ORDER) and so before the
 # static one the library brings along, which then adds nothing.

@@ -235,6 +235,65 @@ nlohmann::json bench_refit(const Scene& scene, const std::vector<Ray>& primary, 
   return rec;
 }
 
+/// The instance-update query kind (--instances N): every instance moved by a translation of 0.5 %
+/// of the scene's diagonal in a direction of its own, alternating between two such placements,
+/// Tracer::update_instances timed over the runs (the top level's rebuild over the new world boxes
+/// and, on CUDA, its upload with the instance records; the meshes' structures stay), then the last
+/// placement's primary hits validated against the CPU's scalar instanced BVH of the moved scene.
+/// Returns the record; `bad` counts the disagreements.
+nlohmann::json bench_instance_update(const Scene& scene, const std::vector<Ray>& primary, const BenchOptions& o,
+                                     DeviceKind device, AccelKind accel, size_t* bad) {
+  const float amp = 0.005f * length(scene.bounds().extent());
+  std::vector<Transform3x4> placements[2];
+  for (int k = 0; k < 2; ++k)
+    for (size_t i = 0; i < scene.instances.size(); ++i) {
+      Transform3x4 t = scene.instances[i].transform;
+      const float a = float(i) * 2.399963f + float(k);  // golden-angle directions, one per instance and placement
+      t.m[0][3] += amp * std::cos(a);
+      t.m[1][3] += amp * std::sin(a);
+      t.m[2][3] += amp * std::sin(0.5f * a);
+      placements[k].push_back(t);
+    }
+  TraceOptions opt;
+  opt.device = device;
+  opt.accel = accel;
+  opt.build.threads = o.threads;
+  opt.threads = o.threads;
+  Tracer tracer(scene, opt);
+  int next = 0;
+  auto once = [&] {
+    const std::vector<Transform3x4>& p = placements[next];
+    next ^= 1;
+    return tracer.update_instances(p.data(), nullptr, p.size()).rebuild_ms;
+  };
+  for (int w = 0; w < o.warmup; ++w) once();
+  std::vector<double> ms;
+  for (int r = 0; r < o.runs; ++r) ms.push_back(once());
+  Scene moved = scene;
+  for (size_t i = 0; i < moved.instances.size(); ++i) moved.instances[i].transform = placements[next ^ 1][i];
+  std::vector<Hit> hits(primary.size());
+  tracer.closest_hit(primary.data(), primary.size(), hits.data());
+  size_t checked = 0;
+  *bad = validate(moved, opt, primary, false, hits, {}, o.validate, &checked);
+  size_t nhit = 0;
+  for (const Hit& h : hits) nhit += h.valid();
+  nlohmann::json rec;
+  rec["query"] = "instance-update";
+  rec["instances"] = scene.instances.size();
+  rec["accel"] = to_string(accel);
+  rec["device"] = to_string(device);
+  rec["runs"] = o.runs;
+  rec["ms_median"] = median(ms);
+  rec["ms_min"] = *std::min_element(ms.begin(), ms.end());
+  rec["ms_max"] = *std::max_element(ms.begin(), ms.end());
+  rec["top_sah_cost"] = tracer.build_stats().sah_cost;
+  rec["hits"] = nhit;
+  rec["validated_rays"] = checked;
+  rec["validation"] = *bad == 0 ? "ok" : "FAILED";
+  rec["mismatches"] = *bad;
+  return rec;
+}
+
 int run_bench(const BenchOptions& o) {
   const std::string views_file = o.views_file.empty() ? o.scenes_dir + "/views.json" : o.views_file;
   std::vector<View> views = read_views(views_file);
@@ -295,20 +354,23 @@ int run_bench(const BenchOptions& o) {
     tile_orders.push_back(r == "tiles");
   }
   if (tile_orders.empty()) tile_orders.push_back(true);
-  bool query_rays = false, query_points = false, query_refit = false;
+  bool query_rays = false, query_points = false, query_refit = false, query_instance_update = false;
   for (const auto& q : split_list(o.queries)) {
     if (q == "rays") query_rays = true;
     else if (q == "closest-point") query_points = true;
     else if (q == "refit") query_refit = true;
-    else throw Error("--query: unknown query kind '" + q + "' (choose rays, closest-point, refit)");
+    else if (q == "instance-update") query_instance_update = true;
+    else throw Error("--query: unknown query kind '" + q + "' (choose rays, closest-point, refit, instance-update)");
   }
   if (!query_rays) variants.clear();
   if (query_points && o.points == 0) throw Error("--points must be at least 1");
   const TriangleAlgo algo = parse_triangle_algo(o.triangle);
   const CpuTraversal cpu_traversal = parse_cpu_traversal(o.cpu_traversal);
   if (o.runs < 1) throw Error("--runs must be at least 1");
-  if (o.instances > 0 && (kinds.size() != 1 || kinds[0] != RayKind::Primary || query_points))
-    throw Error("--instances traces primary rays only (--ray-kind primary, --query rays)");
+  if (o.instances > 0 && (kinds.size() != 1 || kinds[0] != RayKind::Primary || query_points || query_refit))
+    throw Error("--instances traces primary rays only (--ray-kind primary, --query rays or instance-update)");
+  if (query_instance_update && o.instances == 0)
+    throw Error("--query instance-update moves instances: give --instances N");
   const std::string card = device == DeviceKind::Cuda ? cuda_device_description() : cpu_description(o.threads);
   if (device == DeviceKind::Cuda) {
     std::string why;
@@ -543,6 +605,23 @@ int run_bench(const BenchOptions& o) {
           std::fflush(stdout);
           records.push_back(rec);
         }
+    if (query_instance_update)
+      for (AccelKind accel : accels) {
+        size_t bad = 0;
+        nlohmann::json rec = bench_instance_update(scene, primary, o, device, accel, &bad);
+        rec["scene"] = view.name;
+        rec["triangles"] = mesh_triangles;
+        rec["effective_triangles"] = uint64_t(mesh_triangles) * o.instances;
+        rec["card"] = card;
+        rec["commit"] = o.commit.empty() ? CUTRACE_GIT_COMMIT : o.commit;
+        rec["date"] = utc_now();
+        if (bad) ++failures;
+        std::printf("%-10s %-16s %-10s %-6s %8u instances %10.3f ms  %s (%zu/%zu)\n", view.name.c_str(), "instance-update",
+                    to_string(accel), to_string(device), o.instances, rec["ms_median"].get<double>(), bad ? "FAILED" : "ok",
+                    rec["validated_rays"].get<size_t>() - bad, rec["validated_rays"].get<size_t>());
+        std::fflush(stdout);
+        records.push_back(rec);
+      }
   }
   // write all records at once, atomically
   std::string lines;
@@ -570,7 +649,8 @@ Command add_bench_command(CLI::App& app) {
   cmd->add_option("--ray-order", bo->ray_orders, "Comma-separated orders primary rays are traced in on the GPU: tiles (8x4 pixels per warp), rows")
       ->capture_default_str();
   cmd->add_option("--query", bo->queries, "Comma-separated query kinds: rays (the --ray-kind rays on every --accel), closest-point, "
-                  "refit (update_vertices of a moving mesh on every --accel and --builder)")
+                  "refit (update_vertices of a moving mesh on every --accel and --builder), instance-update "
+                  "(update_instances of the --instances grid on every --accel: the top level rebuilt)")
       ->capture_default_str();
   cmd->add_option("--points", bo->points, "Query points of the closest-point kind")->capture_default_str()->check(number_in(1, 1e9));
   cmd->add_option("--device", bo->device, "cuda or cpu")->capture_default_str();

@@ -22,6 +22,7 @@ struct BenchOptions {
   /// comma-separated query kinds: rays (the ray kinds above, on every structure) and/or
   /// closest-point (PointQueries on points near and around the surface, docs/queries.md) and/or
   /// refit (Tracer::update_vertices of the scene under a wobble, on every structure and builder)
+  /// and/or instance-update (Tracer::update_instances of the --instances grid, on every structure)
   std::string queries = "rays";
   size_t points = 1000000;  ///< query points of the closest-point kind
   std::string device = "cuda";

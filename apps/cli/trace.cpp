@@ -116,8 +116,8 @@ int run_trace(const TraceCommand& c) {
   const std::vector<Ray> rays = read_rays(c.rays);  // checked before the scene is loaded: fail fast
   check_output_path(c.out);
   const TraceOptions opt = trace_options(c);
-  if (!c.instance_ids.empty() && (q != Query::Closest || !c.keep_instances))
-    throw Error("--instance-ids goes with --query closest and --keep-instances");
+  if (!c.instance_ids.empty() && (q != Query::Closest || !c.keep_instances || c.cull))
+    throw Error("--instance-ids goes with --query closest and --keep-instances, without --cull-back-faces");
   if (!c.instance_ids.empty()) check_output_path(c.instance_ids);
   const auto t_load = Clock::now();
   LoadOptions load;
@@ -210,7 +210,8 @@ Command add_trace_command(CLI::App& app) {
   cmd->add_option("--structure", c->structure, "Structure saved by `cutrace build` for this scene (instead of building --accel)");
   cmd->add_flag("--keep-instances", c->keep_instances,
                 "glTF nodes sharing a mesh and JSON mesh instances traced as instances (docs/instancing.md): hits "
-                "carry the primitive id within the mesh; ray queries closest and any only");
+                "carry the flattened scene's primitive ids (with --instance-ids: the id within the mesh); ray "
+                "queries closest, any, count and list");
   cmd->add_option("--instance-ids", c->instance_ids,
                   "With --keep-instances and --query closest: the instance of each ray's hit, uint32 per ray "
                   "(4294967295 on a miss)");

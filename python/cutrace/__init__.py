@@ -18,6 +18,7 @@ a Ray cluster, and ``python -m cutrace`` is the command line itself.
 """
 
 from ._cutrace import (
+    InstancedScene,
     OutOfMemoryError,
     RaycastingScene,
     Scene,
@@ -38,6 +39,7 @@ from ._pinhole import create_rays_pinhole as _create_rays_pinhole
 RaycastingScene.create_rays_pinhole = staticmethod(_create_rays_pinhole)
 
 __all__ = [
+    "InstancedScene",
     "OutOfMemoryError",
     "RaycastingScene",
     "Scene",

@@ -23,6 +23,7 @@
 #include "cutrace/scene/loaders.h"
 #include "cutrace/scene/procedural.h"
 #include "geometry_scene.h"
+#include "instances.h"
 #include "structures.h"
 
 namespace nb = nanobind;
@@ -101,11 +102,13 @@ void raise_file_not_found(const std::string& path) {
 
 std::string fspath(nb::handle path) { return nb::cast<std::string>(nb::module_::import_("os").attr("fspath")(path)); }
 
-Scene load_path(const std::string& path) {
+Scene load_path(const std::string& path, bool keep_instances = false) {
   if (path != "demo" && !std::filesystem::exists(path)) raise_file_not_found(path);
   nb::gil_scoped_release release;
   try {
-    return load_scene(path);
+    LoadOptions opt;
+    opt.keep_instances = keep_instances;
+    return load_scene(path, opt);
   } catch (const OutOfMemoryError&) {
     throw;
   } catch (const Error& e) {
@@ -212,6 +215,9 @@ class RaycastingScene {
     if (triangles.is_none()) {
       if (nb::isinstance<Scene>(vertices)) {
         const Scene& s = nb::cast<const Scene&>(vertices);
+        if (s.has_instances())
+          throw nb::value_error("add_triangles: this Scene has instances; trace it with InstancedScene.from_scene, or "
+                                "load it without keep_instances (flattened)");
         std::vector<int64_t> idx(s.indices.begin(), s.indices.end());
         return locked([&] { return scene_.add_triangles(s.positions, idx); });
       }
@@ -830,6 +836,9 @@ void register_module(nb::module_& m) {
       .def_prop_ro("num_vertices", [](const Scene& s) { return s.positions.size(); })
       .def_prop_ro("num_materials", [](const Scene& s) { return s.materials.size(); })
       .def_prop_ro("num_lights", [](const Scene& s) { return s.lights.size(); })
+      .def_prop_ro("num_meshes", [](const Scene& s) { return s.meshes.size(); },
+                   "Meshes placed by instances (load(..., keep_instances=True)); 0 for a flat scene.")
+      .def_prop_ro("num_instances", [](const Scene& s) { return s.instances.size(); })
       .def_prop_ro("vertices", [](const Scene& s) {
         return numpy_copy(reinterpret_cast<const float*>(s.positions.data()), s.positions.size(), 3, DType::Float32);
       }, "Vertex positions, float32 (V, 3) (a copy).")
@@ -865,6 +874,7 @@ void register_module(nb::module_& m) {
                " spheres, " + std::to_string(s.materials.size()) + " materials>";
       });
   register_structures(m);
+  register_instances(m);
 
   const float inf = INFINITY;
   nb::class_<RaycastingScene>(m, "RaycastingScene", kRaycastingSceneDoc)
@@ -917,8 +927,11 @@ void register_module(nb::module_& m) {
                    "Time of the engine's last trace call, ms (CUDA events on the GPU).")
       .def_prop_ro("_last_input_ptr", &RaycastingScene::last_input_ptr, "Address the last query read its rays from.");
 
-  m.def("load", [](nb::handle path) { return load_path(fspath(path)); }, "path"_a,
+  m.def("load", [](nb::handle path, bool keep_instances) { return load_path(fspath(path), keep_instances); }, "path"_a,
+        nb::kw_only(), "keep_instances"_a = false,
         "Loads a mesh or scene file as the CLI reads it: OBJ (+MTL), PLY, glTF/GLB, cutrace JSON, or 'demo'. "
+        "keep_instances: glTF meshes used by several nodes and JSON mesh instances stay instances (trace them "
+        "with InstancedScene.from_scene) instead of being copied into one mesh. "
         "FileNotFoundError for a missing file, ValueError (naming file and line) for a bad one.");
   m.def("icosphere", [](const std::vector<float>& c, float r, uint32_t levels) {
     return make_icosphere(vec3(c, "center"), r, levels);

@@ -38,57 +38,84 @@ Aabb transform_box(const Aabb& box, const Transform3x4& t) {
   return out;
 }
 
-BuiltInstances build_instances(AccelKind kind, std::vector<std::vector<PackedPrim>> meshes,
-                               const std::vector<Instance>& instances, const BuildOptions& opt) {
-  const auto t0 = std::chrono::steady_clock::now();
+std::vector<Transform3x4> checked_inverses(const std::vector<Instance>& instances, size_t num_meshes) {
   if (instances.size() >= (size_t(1) << 27))
     throw Error(std::to_string(instances.size()) + " instances: the top level holds fewer than 2^27");
-  BuiltInstances out;
-  out.kind = kind;
-  std::vector<Aabb> boxes(instances.size());
   std::vector<Transform3x4> inverse(instances.size());
   for (size_t i = 0; i < instances.size(); ++i) {
     const Instance& in = instances[i];
     const std::string what = "instance " + std::to_string(i);
-    if (in.mesh >= meshes.size())
-      throw Error(what + ": mesh " + std::to_string(in.mesh) + " does not exist (" + std::to_string(meshes.size()) + " meshes)");
+    if (in.mesh >= num_meshes)
+      throw Error(what + ": mesh " + std::to_string(in.mesh) + " does not exist (" + std::to_string(num_meshes) + " meshes)");
     inverse[i] = inverse_transform(in.transform, what);
   }
-  out.meshes.reserve(meshes.size());
-  for (std::vector<PackedPrim>& m : meshes) out.meshes.push_back(build_accel(kind, std::move(m), opt));
+  return inverse;
+}
+
+TopLevel build_top_level(const std::vector<BuiltAccel>& meshes, const std::vector<Instance>& instances,
+                         const BuildOptions& opt) {
+  const std::vector<Transform3x4> inverse = checked_inverses(instances, meshes.size());
+  std::vector<Aabb> boxes(instances.size());
   Aabb world;
   for (size_t i = 0; i < instances.size(); ++i) {
-    boxes[i] = transform_box(out.meshes[instances[i].mesh].rebase.box, instances[i].transform);
+    boxes[i] = transform_box(meshes[instances[i].mesh].rebase.box, instances[i].transform);
     if (!boxes[i].empty()) world.extend(boxes[i]);
   }
+  TopLevel out;
   out.rebase = RebaseFrame::around(world);
   // every instance costs a whole mesh traversal: split the top level down to single instances
   BuildOptions top_opt = opt;
   top_opt.bvh_leaf_size = 1;
-  const BvhBuildResult top = build_bvh(boxes, top_opt);
-  out.top = top.nodes;
+  BvhBuildResult top = build_bvh(boxes, top_opt);
+  out.nodes = std::move(top.nodes);
   out.records.resize(instances.size());
   for (size_t k = 0; k < top.order.size(); ++k) {
     const uint32_t i = top.order[k];
     out.records[k] = InstanceRecord{inverse[i], instances[i].transform, instances[i].mesh, instances[i].mask, i, 0};
   }
-  AccelBuildStats& s = out.stats;
-  s.nodes = top.nodes.size();
-  s.leaves = top.leaves;
+  out.leaves = top.leaves;
+  out.depth = top.depth;
+  out.sah_cost = top.sah_cost;
+  return out;
+}
+
+void BuiltInstances::set_top_level(TopLevel t, std::vector<Instance> placed) {
+  AccelBuildStats& s = stats;
+  s.nodes = s.nodes + t.nodes.size() - top.size();
+  s.leaves = s.leaves + t.leaves - top_leaves_;
+  s.bytes = s.bytes + (t.nodes.size() - top.size()) * sizeof(BvhNode);
   uint32_t mesh_depth = 0;
+  for (const BuiltAccel& m : meshes) mesh_depth = std::max(mesh_depth, m.stats.depth);
+  s.depth = t.depth + mesh_depth;
+  s.sah_cost = t.sah_cost;
+  top = std::move(t.nodes);
+  records = std::move(t.records);
+  rebase = t.rebase;
+  top_leaves_ = t.leaves;
+  instances = std::move(placed);
+}
+
+BuiltInstances build_instances(AccelKind kind, std::vector<std::vector<PackedPrim>> meshes,
+                               const std::vector<Instance>& instances, const BuildOptions& opt) {
+  const auto t0 = std::chrono::steady_clock::now();
+  checked_inverses(instances, meshes.size());  // before the meshes are built
+  BuiltInstances out;
+  out.kind = kind;
+  out.meshes.reserve(meshes.size());
+  for (std::vector<PackedPrim>& m : meshes) out.meshes.push_back(build_accel(kind, std::move(m), opt));
+  TopLevel top = build_top_level(out.meshes, instances, opt);
+  AccelBuildStats& s = out.stats;
   for (const BuiltAccel& m : out.meshes) {
     s.nodes += m.stats.nodes;
     s.leaves += m.stats.leaves;
     s.prim_refs += m.stats.prim_refs;
     s.bytes += m.stats.bytes;
-    mesh_depth = std::max(mesh_depth, m.stats.depth);
   }
-  s.depth = top.depth + mesh_depth;
-  s.bytes += top.nodes.size() * sizeof(BvhNode) + out.records.size() * sizeof(InstanceRecord);
-  s.sah_cost = top.sah_cost;
+  s.bytes += instances.size() * sizeof(InstanceRecord);
   s.details = "two levels: " + std::to_string(instances.size()) + " instances of " + std::to_string(out.meshes.size()) +
               " meshes (" + to_string(kind) + "), top-level BVH of " + std::to_string(top.nodes.size()) +
               " nodes (sah_cost is the top level's)";
+  out.set_top_level(std::move(top), instances);
   s.build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }

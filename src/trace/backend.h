@@ -4,10 +4,12 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "cutrace/accel/faces.h"
 #include "cutrace/builders/instance_builder.h"
+#include "cutrace/core/error.h"
 #include "cutrace/trace/refine_t.h"
 #include "cutrace/trace/tracer.h"
 
@@ -46,8 +48,11 @@ class Backend {
   /// The records and id → slot map refine_hit_t reads, in the backend's memory.
   virtual RefineView refine_view() const = 0;
   /// Whether closest-hit queries refine t (trace/refine_t.h; TraceOptions::refine_t). The walks
-  /// turn it off for their inner queries (they step along the traversal's t: UnrefinedQueries).
+  /// turn it off for their inner queries (they step along the traversal's t: QueryScope).
   bool refine_t = false;
+  /// Instanced backends: closest hits (closest_hit, closest_hit_device) carry the flattened
+  /// scene's primitive ids (InstancedSurfaces) — what the walks' inner queries ask for (QueryScope).
+  bool flat_ids = false;
   /// Host arrays (the CUDA backend stages them through device buffers).
   virtual void closest_hit(const Ray* rays, size_t n, Hit* hits, TraversalStats* stats, TraceTiming& timing) = 0;
   virtual void any_hit(const Ray* rays, size_t n, uint8_t* occ, TraversalStats* stats, TraceTiming& timing) = 0;
@@ -63,19 +68,34 @@ class Backend {
   virtual void set_image_width(uint32_t width) = 0;
   /// A query of an instanced scene (the instances backends; the others throw).
   virtual void trace_instances(const InstanceCall& call, TraceTiming& timing);
+  /// Instanced backends: the top level rebuilt over `instances` (every instance in id order, over
+  /// the same meshes) and traced from now on (CUDA: the top level and the records re-uploaded);
+  /// the meshes' structures stay. Throws cutrace::Error, changing nothing, for a bad instance
+  /// (build_top_level). The other backends throw.
+  virtual void update_instances(const std::vector<Instance>& instances);
+  /// Instanced backends: what the walks read of the scene (in the backend's memory; valid until
+  /// the next update_instances). The others throw.
+  virtual InstancedSurfaces instanced_surfaces() const;
 };
 
-/// Turns a backend's refinement of t off for a scope: the walks' inner queries.
-class UnrefinedQueries {
+/// A backend's refine_t and flat_ids set for a scope (the walks' inner queries: unrefined, with
+/// flattened ids), restored after.
+class QueryScope {
  public:
-  explicit UnrefinedQueries(Backend& b) : b_(b), saved_(b.refine_t) { b.refine_t = false; }
-  ~UnrefinedQueries() { b_.refine_t = saved_; }
-  UnrefinedQueries(const UnrefinedQueries&) = delete;
-  UnrefinedQueries& operator=(const UnrefinedQueries&) = delete;
+  QueryScope(Backend& b, bool refine_t, bool flat_ids) : b_(b), refine_(b.refine_t), flat_(b.flat_ids) {
+    b.refine_t = refine_t;
+    b.flat_ids = flat_ids;
+  }
+  ~QueryScope() {
+    b_.refine_t = refine_;
+    b_.flat_ids = flat_;
+  }
+  QueryScope(const QueryScope&) = delete;
+  QueryScope& operator=(const QueryScope&) = delete;
 
  private:
   Backend& b_;
-  bool saved_;
+  bool refine_, flat_;
 };
 
 /// id → position of each primitive among `prims` (a structure's records), or empty when every
@@ -90,6 +110,40 @@ inline std::vector<uint32_t> slots_of_ids(const std::vector<PackedPrim>& prims) 
   if (identity) slot.clear();
   return slot;
 }
+
+/// The host tables of an instanced scene's refinement of t (refine_instanced_hit_t) and walks
+/// (InstancedSurfaces): each mesh's id → slot map (slots_of_ids; empty where ids are slots), each
+/// instance id's record slot, and where each instance's flattened primitive ids start.
+struct InstancesRefineTables {
+  std::vector<std::vector<uint32_t>> mesh_slots;
+  std::vector<uint32_t> record_of_id;
+  std::vector<uint32_t> first_prim;  ///< empty when the flattened ids would not fit 32 bits
+  uint64_t flat_prims = 0;           ///< primitives of the flattened scene
+
+  static InstancesRefineTables of(const BuiltInstances& b) {
+    InstancesRefineTables t;
+    for (const BuiltAccel& m : b.meshes) t.mesh_slots.push_back(slots_of_ids(m.prims));
+    t.index_records(b.records);
+    for (const Instance& in : b.instances) {
+      t.first_prim.push_back(uint32_t(t.flat_prims));
+      t.flat_prims += b.meshes[in.mesh].prims.size();
+    }
+    t.first_prim.push_back(uint32_t(t.flat_prims));
+    if (t.flat_prims >= kInvalidId) t.first_prim.clear();
+    return t;
+  }
+  /// Throws cutrace::Error unless the flattened ids fit (the walks need them).
+  void require_flat_ids() const {
+    if (first_prim.empty())
+      throw Error("the multi-hit queries number an instanced scene's primitives as its flattened scene does, and " +
+                  std::to_string(flat_prims) + " primitives do not fit 32-bit ids");
+  }
+  /// record_of_id from a top level's records (after update_instances, the new ones).
+  void index_records(const std::vector<InstanceRecord>& records) {
+    record_of_id.assign(records.size(), 0u);
+    for (size_t k = 0; k < records.size(); ++k) record_of_id[records[k].id] = uint32_t(k);
+  }
+};
 
 /// Triangle normals and spheres in primitive-id order (host), made from the scene by the Tracer.
 struct FaceTable {
@@ -134,10 +188,27 @@ std::unique_ptr<Backend> make_cuda_backend_built_on_device(std::vector<PackedPri
 std::unique_ptr<Backend> make_cpu_instances_backend(BuiltInstances built, const TraceOptions& opt);
 std::unique_ptr<Backend> make_cuda_instances_backend(BuiltInstances built, const TraceOptions& opt);
 
+/// What the walks read of a flat scene: the FaceTable's faces (in the walker's memory) and the
+/// backend's refine_view.
+struct FlatWalk {
+  using Faces = FaceView;
+  using Refine = RefineView;
+  static Refine refine(const Backend& b) { return b.refine_view(); }
+};
+/// Of a two-level scene: the instanced backend's InstancedSurfaces for both (hits with flattened ids).
+struct InstancedWalk {
+  using Faces = InstancedSurfaces;
+  using Refine = InstancedSurfaces;
+  static Refine refine(const Backend& b) { return b.instanced_surfaces(); }
+};
+
 /// The walks on the host (parallel_for over `threads`) over `backend`'s host queries.
 std::unique_ptr<Walker> make_host_walker(Backend& backend, const FaceTable& faces, unsigned threads);
 /// The walks as kernels over `backend`'s device queries (uploads the faces); host arrays are staged.
 std::unique_ptr<Walker> make_device_walker(Backend& backend, const FaceTable& faces);
+/// The same over an instanced backend (InstancedWalk): the Tracer makes a new one after update_instances.
+std::unique_ptr<Walker> make_instanced_host_walker(Backend& backend, unsigned threads);
+std::unique_ptr<Walker> make_instanced_device_walker(Backend& backend);
 
 /// Whether a CUDA Tracer builds its structure on the GPU: bvh, bvh-stackless and cwbvh with the
 /// lbvh or ploc builder.

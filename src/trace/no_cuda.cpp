@@ -26,6 +26,9 @@ std::unique_ptr<Backend> make_cuda_instances_backend(BuiltInstances, const Trace
 std::unique_ptr<Walker> make_device_walker(Backend&, const FaceTable&) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }
+std::unique_ptr<Walker> make_instanced_device_walker(Backend&) {
+  throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
+}
 std::unique_ptr<PointEngine> make_cuda_point_engine(PointData, int) {
   throw Error(std::string("CUDA device requested but none is usable: ") + kNoCuda);
 }

@@ -166,6 +166,12 @@ FaceTable FaceTable::of(const Scene& scene) {
 void Backend::trace_instances(const InstanceCall&, TraceTiming&) {
   throw Error("this Tracer's scene has no instances: the *_instances queries need a Scene with instances");
 }
+InstancedSurfaces Backend::instanced_surfaces() const {
+  throw Error("this Tracer's scene has no instances");
+}
+void Backend::update_instances(const std::vector<Instance>&) {
+  throw Error("update_instances: this Tracer's scene has no instances (a Scene with instances makes a two-level Tracer)");
+}
 
 namespace {
 
@@ -190,7 +196,6 @@ void check_instanced_options(const TraceOptions& opt) {
 /// The two-level build of a scene with instances: its meshes, then its own geometry (if any) as one
 /// more mesh under an identity instance.
 BuiltInstances build_scene_instances(const Scene& scene, const TraceOptions& opt) {
-  scene.check_instances();
   std::vector<std::vector<PackedPrim>> meshes;
   meshes.reserve(scene.meshes.size() + 1);
   for (const Scene& m : scene.meshes) meshes.push_back(m.packed_primitives());
@@ -212,9 +217,13 @@ Tracer::Tracer(const Scene& scene, const TraceOptions& opt) : opt_(opt) {
     check_instanced_options(opt);
     check_device(opt.device, opt.device_index);
     instanced_ = true;
+    scene.check_instances();
+    scene_instances_ = scene.instances.size();
     BuiltInstances built = build_scene_instances(scene, opt);
+    placed_ = built.instances;
     backend_ = opt.device == DeviceKind::Cuda ? make_cuda_instances_backend(std::move(built), opt)
                                               : make_cpu_instances_backend(std::move(built), opt);
+    backend_->refine_t = opt.refine_t;  // through the instance transforms (refine_instanced_hit_t)
     return;
   }
   faces_ = std::make_unique<const FaceTable>(FaceTable::of(scene));
@@ -285,6 +294,36 @@ const UpdateStats& Tracer::update_vertices(const Vec3f* positions, size_t count)
   return update_;
 }
 
+const UpdateStats& Tracer::update_instances(const Transform3x4* transforms, const uint32_t* masks, size_t count) {
+  if (!instanced_)
+    throw Error("update_instances: this Tracer's scene has no instances (a Scene with instances makes a two-level Tracer)");
+  if (!transforms && !masks) throw Error("update_instances: give new transforms, new masks or both (both are null)");
+  if (count != scene_instances_)
+    throw Error("update_instances: " + std::to_string(count) + " instances given, but the scene has " +
+                std::to_string(scene_instances_));
+  std::vector<Instance> placed = placed_;  // the scene's own geometry, if any, stays the last, identity
+  for (size_t i = 0; i < count; ++i) {
+    if (transforms) placed[i].transform = transforms[i];
+    if (masks) placed[i].mask = masks[i];
+  }
+  UpdateStats u;
+  u.sah_cost_build = backend_->build_stats().sah_cost;
+  const auto t0 = std::chrono::steady_clock::now();
+  try {
+    backend_->update_instances(placed);
+  } catch (const OutOfMemoryError&) {
+    throw;
+  } catch (const Error& e) {
+    throw Error(std::string("update_instances: ") + e.what());
+  }
+  u.rebuilt = true;
+  u.rebuild_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  placed_ = std::move(placed);
+  walker_.reset();  // it holds the top level's records
+  update_ = u;
+  return update_;
+}
+
 std::unique_ptr<Tracer> Tracer::load(const std::string& path, const TraceOptions& opt, const Scene* scene) {
   StructureFileInfo info;
   BuiltAccel built = load_structure(path, scene, &info);
@@ -327,18 +366,21 @@ void Tracer::any_hit_instances_device(const Ray* d_rays, size_t n, uint8_t* d_oc
 }
 
 Walker& Tracer::walker() {
+  if (walker_) return *walker_;
+  const bool cuda = opt_.device == DeviceKind::Cuda;
   if (instanced_)
-    throw Error("the multi-hit queries (culling, count, list) do not run on instanced scenes: trace the flattened scene "
-                "(Scene::flattened)");
-  if (!walker_)
-    walker_ = opt_.device == DeviceKind::Cuda ? make_device_walker(*backend_, *faces_)
-                                              : make_host_walker(*backend_, *faces_, opt_.threads);
+    walker_ = cuda ? make_instanced_device_walker(*backend_) : make_instanced_host_walker(*backend_, opt_.threads);
+  else
+    walker_ = cuda ? make_device_walker(*backend_, *faces_) : make_host_walker(*backend_, *faces_, opt_.threads);
   return *walker_;
 }
 
 // Without culling, closest and any hit are the plain queries; culling walks.
 void Tracer::closest_hit(const Ray* rays, size_t n, Hit* hits, const HitFilter& f) {
-  if (!f.cull_back_faces) return closest_hit(rays, n, hits);
+  if (!f.cull_back_faces) {
+    const QueryScope ids(*backend_, backend_->refine_t, true);  // instanced: flattened ids, as the walks give
+    return closest_hit(rays, n, hits);
+  }
   walker().closest({rays, n, true, false, nullptr}, hits, timing_);
 }
 void Tracer::any_hit(const Ray* rays, size_t n, uint8_t* occ, const HitFilter& f) {
@@ -353,7 +395,10 @@ void Tracer::list_hits(const Ray* rays, size_t n, uint32_t* splits, const std::f
   walker().list({rays, n, f.cull_back_faces, false, nullptr}, splits, allocate, timing_);
 }
 void Tracer::closest_hit_device(const Ray* d_rays, size_t n, Hit* d_hits, const HitFilter& f, void* stream) {
-  if (!f.cull_back_faces) return closest_hit_device(d_rays, n, d_hits, stream);
+  if (!f.cull_back_faces) {
+    const QueryScope ids(*backend_, backend_->refine_t, true);
+    return closest_hit_device(d_rays, n, d_hits, stream);
+  }
   walker().closest({d_rays, n, true, true, stream}, d_hits, timing_);
 }
 void Tracer::any_hit_device(const Ray* d_rays, size_t n, uint8_t* d_occ, const HitFilter& f, void* stream) {

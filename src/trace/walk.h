@@ -8,9 +8,12 @@
 //   void for_each(n, f)                     f(i) for every i in [0, n) (f is a CT_HD lambda)
 //   bool any_of(n, f)                       f(i) for every i; true when some f(i) returned true
 //   uint64_t exclusive_scan(in, m, out)     out[j] = in[0] + … + in[j-1] for j < m; returns the sum
-//   FaceView faces()                        triangle normals and spheres (accel/faces.h)
-//   const RefineView* refine()              the records to refine t from (trace/refine_t.h), or
-//                                           null when the Tracer does not refine
+//   Faces faces()                           which way each primitive faces: FaceView (accel/faces.h),
+//                                           or InstancedSurfaces (accel/instances.h) for a two-level
+//                                           scene, whose hits carry the flattened scene's ids
+//   const Refine* refine()                  what to refine t from (trace/refine_t.h: RefineView, or
+//                                           InstancedSurfaces), or null when the Tracer does not refine
+// (is_back_face and refine_hit_t are overloaded for both kinds.)
 //
 // The walks step along the traversal's own t (closest() does not refine it: stepping past a
 // refined t could find the same hit again); the hits they return are refined at the end.
@@ -24,6 +27,7 @@
 #include <string>
 
 #include "cutrace/accel/faces.h"
+#include "cutrace/accel/instances.h"
 #include "cutrace/core/error.h"
 #include "cutrace/trace/refine_t.h"
 #include "cutrace/trace/tracer.h"
@@ -47,7 +51,8 @@ CT_HDI bool advance_past(Ray& ray, float t) {
 
 /// Closest hit that is not a culled back face: culled hits move the ray on, anything else (a hit
 /// or a miss) is the answer. True while the ray needs another query.
-CT_HDI bool step_closest(const FaceView& f, Ray& ray, const Hit& h, Hit& best) {
+template <class Faces>
+CT_HDI bool step_closest(const Faces& f, Ray& ray, const Hit& h, Hit& best) {
   if (ended(ray)) return false;
   if (h.valid() && is_back_face(f, ray, h)) return advance_past(ray, h.t);
   best = h;
@@ -56,7 +61,8 @@ CT_HDI bool step_closest(const FaceView& f, Ray& ray, const Hit& h, Hit& best) {
 }
 
 /// Every hit along the ray: `counted` says whether this query's hit is one to report.
-CT_HDI bool step_all(const FaceView& f, Ray& ray, const Hit& h, bool cull, bool& counted) {
+template <class Faces>
+CT_HDI bool step_all(const Faces& f, Ray& ray, const Hit& h, bool cull, bool& counted) {
   counted = false;
   if (ended(ray)) return false;
   if (!h.valid()) {
@@ -107,11 +113,11 @@ void closest_culled(Exec& ex, const Ray* given, size_t n, Hit* out) {
   if (n == 0) return;
   Ray* rays = copy_rays(ex, given, n);
   Hit* hits = ex.hits(n);
-  const FaceView f = ex.faces();
+  const auto f = ex.faces();
   ex.for_each(n, [=] CT_HD(size_t i) { out[i] = miss_hit(); });
   run(ex, rays, hits, n, [=] CT_HD(size_t i) -> bool { return step_closest(f, rays[i], hits[i], out[i]); });
-  if (const RefineView* v = ex.refine()) {
-    const RefineView view = *v;
+  if (const auto* v = ex.refine()) {
+    const auto view = *v;
     ex.for_each(n, [=] CT_HD(size_t i) { refine_hit_t(view, given[i], out[i]); });
   }
 }
@@ -131,7 +137,7 @@ void count(Exec& ex, const Ray* given, size_t n, bool cull, uint32_t* counts) {
   if (n == 0) return;
   Ray* rays = copy_rays(ex, given, n);
   Hit* hits = ex.hits(n);
-  const FaceView f = ex.faces();
+  const auto f = ex.faces();
   ex.for_each(n, [=] CT_HD(size_t i) { counts[i] = 0; });
   run(ex, rays, hits, n, [=] CT_HD(size_t i) -> bool {
     bool counted;
@@ -156,7 +162,7 @@ void list(Exec& ex, const Ray* given, size_t n, bool cull, uint32_t* splits,
   if (total == 0) return;
   Ray* rays = copy_rays(ex, given, n);
   Hit* hits = ex.hits(n);
-  const FaceView f = ex.faces();
+  const auto f = ex.faces();
   uint32_t* cursor = counts;
   ex.for_each(n, [=] CT_HD(size_t i) { cursor[i] = splits[i]; });
   run(ex, rays, hits, n, [=] CT_HD(size_t i) -> bool {
@@ -166,8 +172,8 @@ void list(Exec& ex, const Ray* given, size_t n, bool cull, uint32_t* splits,
     if (counted && cursor[i] < splits[i + 1]) out[cursor[i]++] = ListedHit{h, uint32_t(i)};
     return more;
   });
-  if (const RefineView* v = ex.refine()) {
-    const RefineView view = *v;
+  if (const auto* v = ex.refine()) {
+    const auto view = *v;
     ex.for_each(size_t(total), [=] CT_HD(size_t k) { refine_hit_t(view, given[out[k].ray], out[k].hit); });
     // hits closer together than the traversal's error may have swapped: each ray's back in t order
     ex.for_each(n, [=] CT_HD(size_t i) { sort_by_t(out + splits[i], splits[i + 1] - splits[i]); });

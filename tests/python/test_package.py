@@ -32,7 +32,7 @@ def test_stubs_match_the_module():
     module = {n for n in dir(_cutrace) if not n.startswith("__")}
     assert module <= top, f"missing from the stubs: {module - top}"
     classes = {n.name: n for n in tree.body if isinstance(n, ast.ClassDef)}
-    for cls in ["RaycastingScene", "Scene"]:
+    for cls in ["RaycastingScene", "Scene", "InstancedScene"]:
         stubbed = {n.name for n in classes[cls].body if isinstance(n, ast.FunctionDef)}
         stubbed |= {n.target.id for n in classes[cls].body if isinstance(n, ast.AnnAssign)}
         actual = {n for n in dir(getattr(_cutrace, cls)) if not n.startswith("__")}

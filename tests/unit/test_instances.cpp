@@ -284,9 +284,7 @@ TEST(Instances, IdentityInstanceEqualsThePlainTracer) {
   const std::vector<Ray> rays = test::oracle_rays(mesh, 2000, 21);
   const float diag = length(mesh.bounds().extent());
   for (AccelKind kind : structure_kinds()) {
-    TraceOptions unrefined = cpu(kind);
-    unrefined.refine_t = false;  // instanced hits keep the traversal's t (docs/instancing.md)
-    Tracer plain(mesh, unrefined), inst(s, cpu(kind));
+    Tracer plain(mesh, cpu(kind)), inst(s, cpu(kind));  // both refine t, alike for the identity
     const test::Answers ref = test::answers(plain, rays);
     test::Answers got;
     got.hits.resize(rays.size());
@@ -414,12 +412,327 @@ TEST(Instances, BadTransformsAndOptionsAreClearErrors) {
   expect_error([&] { Tracer t(s, on_gpu); }, {"instanced scenes on cuda take --accel bvh, bvh-stackless, cwbvh", "kdtree"});
   Tracer t(s, cpu(AccelKind::Bvh));
   std::vector<Ray> rays = test::oracle_rays(s.flattened(), 10, 1);
-  std::vector<uint32_t> counts(rays.size());
-  expect_error([&] { t.count_hits(rays.data(), rays.size(), counts.data()); }, {"instanced scenes", "flattened"});
   expect_error([&] { PointQueries pq(s, cpu(AccelKind::Bvh)); }, {"flat scenes"});
   Tracer plain(s.meshes[0], cpu(AccelKind::Bvh));
   std::vector<Hit> hits(rays.size());
   expect_error([&] { plain.closest_hit_instances(rays.data(), rays.size(), hits.data(), InstanceArrays{}); }, {"no instances"});
+}
+
+/// Closest hits (with instance ids) and any hits of `t` with per-ray `masks`, as raw words.
+struct RawAnswers {
+  std::vector<Hit> hits;
+  std::vector<uint32_t> ids;
+  std::vector<uint8_t> occ;
+};
+RawAnswers raw_answers(Tracer& t, const std::vector<Ray>& rays, const std::vector<uint32_t>& masks) {
+  RawAnswers a{std::vector<Hit>(rays.size()), std::vector<uint32_t>(rays.size()), std::vector<uint8_t>(rays.size())};
+  t.closest_hit_instances(rays.data(), rays.size(), a.hits.data(), InstanceArrays{masks.data(), a.ids.data()});
+  t.any_hit_instances(rays.data(), rays.size(), a.occ.data(), InstanceArrays{masks.data(), nullptr});
+  return a;
+}
+/// Rays whose answers differ in any bit.
+size_t differing(const RawAnswers& a, const RawAnswers& b) {
+  size_t n = 0;
+  for (size_t i = 0; i < a.hits.size(); ++i)
+    n += std::memcmp(&a.hits[i], &b.hits[i], sizeof(Hit)) != 0 || a.ids[i] != b.ids[i] || a.occ[i] != b.occ[i];
+  return n;
+}
+
+TEST(Instances, UpdateInstancesEqualsAFreshTracer) {
+  Scene s = instanced_scene(30, 21);  // with the ground, the scene's own geometry (one more instance)
+  for (size_t i = 0; i < s.instances.size(); ++i) s.instances[i].mask = 1u << (i % 3);
+  Pcg32 rng(99);
+  Scene moved = s, remasked;
+  std::vector<Transform3x4> transforms;
+  std::vector<uint32_t> new_masks;
+  for (size_t i = 0; i < s.instances.size(); ++i) {
+    const Vec3f at(2.5f * float((i + 3) % 4) + rng.next_float(), 2.5f * float((i / 4 + 1) % 4), 2.f * float(i / 16) + 0.5f);
+    transforms.push_back(random_transform(rng, at));
+    moved.instances[i].transform = transforms.back();
+    new_masks.push_back(1u << ((i + 1) % 3));
+  }
+  remasked = moved;
+  for (size_t i = 0; i < s.instances.size(); ++i) remasked.instances[i].mask = new_masks[i];
+  const std::vector<Ray> rays = test::oracle_rays(s.flattened(), 1500, 31);
+  std::vector<uint32_t> masks(rays.size());
+  for (size_t i = 0; i < rays.size(); ++i) masks[i] = uint32_t(i % 8);
+  std::vector<TraceOptions> variants;
+  for (AccelKind kind : structure_kinds()) variants.push_back(cpu(kind));
+  variants.push_back(cpu(AccelKind::Bvh));
+  variants.back().cpu_traversal = CpuTraversal::Scalar;
+  for (const TraceOptions& o : variants) {
+    const std::string what = std::string(to_string(o.accel)) + "/" + to_string(o.cpu_traversal);
+    Tracer t(s, o);
+    const RawAnswers before = raw_answers(t, rays, masks);
+    const double cost_before = t.build_stats().sah_cost;
+    // the transforms only: the answers of a Tracer over the moved scene, bit for bit
+    const UpdateStats& u = t.update_instances(transforms.data(), nullptr, transforms.size());
+    EXPECT_TRUE(u.rebuilt);
+    EXPECT_FALSE(u.refit);
+    EXPECT_EQ(u.sah_cost_build, cost_before);
+    EXPECT_GE(u.rebuild_ms, 0.0);
+    Tracer fresh(moved, o);
+    const RawAnswers after = raw_answers(t, rays, masks);
+    EXPECT_EQ(differing(after, raw_answers(fresh, rays, masks)), 0u) << what;
+    EXPECT_GT(differing(after, before), rays.size() / 4) << what;  // the update changed what the rays see
+    EXPECT_EQ(t.build_stats().sah_cost, fresh.build_stats().sah_cost) << what;
+    EXPECT_EQ(t.build_stats().nodes, fresh.build_stats().nodes) << what;
+    EXPECT_EQ(t.accel_bytes(), fresh.accel_bytes()) << what;
+    // then the masks only, and both back to the start
+    t.update_instances(nullptr, new_masks.data(), new_masks.size());
+    Tracer fresh_masks(remasked, o);
+    EXPECT_EQ(differing(raw_answers(t, rays, masks), raw_answers(fresh_masks, rays, masks)), 0u) << what;
+    std::vector<Transform3x4> t0;
+    std::vector<uint32_t> m0;
+    for (const Instance& in : s.instances) t0.push_back(in.transform), m0.push_back(in.mask);
+    t.update_instances(t0.data(), m0.data(), t0.size());
+    EXPECT_EQ(differing(raw_answers(t, rays, masks), before), 0u) << what;
+  }
+}
+
+TEST(Instances, BadInstanceUpdatesChangeNothing) {
+  const Scene s = instanced_scene(6, 5);
+  const std::vector<Ray> rays = test::oracle_rays(s.flattened(), 500, 3);
+  const std::vector<uint32_t> masks(rays.size(), ~0u);
+  Tracer t(s, cpu(AccelKind::Bvh));
+  const RawAnswers before = raw_answers(t, rays, masks);
+  std::vector<Transform3x4> tr;
+  for (const Instance& in : s.instances) tr.push_back(in.transform);
+  for (Transform3x4& x : tr) x.m[0][3] += 0.5f;
+  std::vector<Transform3x4> nan = tr, singular = tr;
+  nan[4].m[1][2] = NAN;
+  for (int c = 0; c < 3; ++c) singular[2].m[2][c] = 0.f;
+  expect_error([&] { t.update_instances(nan.data(), nullptr, nan.size()); }, {"update_instances", "instance 4", "not finite"});
+  expect_error([&] { t.update_instances(singular.data(), nullptr, singular.size()); },
+               {"update_instances", "instance 2", "not invertible"});
+  expect_error([&] { t.update_instances(tr.data(), nullptr, tr.size() - 1); }, {"update_instances", "5 instances given", "has 6"});
+  expect_error([&] { t.update_instances(tr.data(), nullptr, tr.size() + 1); }, {"7 instances given"});  // the ground is not one
+  expect_error([&] { t.update_instances(nullptr, nullptr, tr.size()); }, {"update_instances", "both are null"});
+  EXPECT_EQ(differing(raw_answers(t, rays, masks), before), 0u);
+  Tracer plain(s.meshes[0], cpu(AccelKind::Bvh));
+  expect_error([&] { plain.update_instances(tr.data(), nullptr, 1); }, {"update_instances", "no instances"});
+  expect_error([&] { t.update_vertices(s.positions.data(), s.positions.size()); }, {"update_vertices", "instances"});
+}
+
+/// Precision of t through the instance transforms (refine_instanced_hit_t), as the flat scenes'
+/// test_refine_t: 600 triangles of 0.5–2 units in [−6, 6]³, placed 12 times by random rotations,
+/// mirrorings and scales across [−40, 40]³; each ray aims from 0.5–2·10⁻³ in front at a random
+/// point of a random placed triangle.
+TEST(Instances, RefinedTCarriesTheErrorOfT) {
+  using LD = long double;
+  Scene mesh;
+  Pcg32 rng(41);
+  auto u = [&] { return rng.next_float(); };
+  for (uint32_t t = 0; t < 600; ++t) {
+    const Vec3f c = Vec3f(u(), u(), u()) * 12.f - Vec3f(6.f);
+    const float size = 0.5f + 1.5f * u();
+    for (int k = 0; k < 3; ++k) mesh.positions.push_back(c + (Vec3f(u(), u(), u()) - Vec3f(0.5f)) * size);
+    for (uint32_t k = 0; k < 3; ++k) mesh.indices.push_back(3 * t + k);
+  }
+  Scene s;
+  s.meshes.push_back(mesh);
+  for (int i = 0; i < 12; ++i) {
+    Instance in;
+    in.transform = random_transform(rng, Vec3f(u(), u(), u()) * 80.f - Vec3f(40.f));
+    s.instances.push_back(in);
+  }
+  // a placed vertex in long double (the instance's exact geometry)
+  auto world = [&](uint32_t inst, uint32_t vertex, int axis) {
+    const float(&m)[4] = s.instances[inst].transform.m[axis];
+    const Vec3f p = mesh.positions[vertex];
+    return LD(m[0]) * p.x + LD(m[1]) * p.y + LD(m[2]) * p.z + LD(m[3]);
+  };
+  std::vector<Ray> rays;
+  std::vector<uint32_t> aimed;
+  while (rays.size() < 3000) {
+    const uint32_t inst = rng.next_u32() % 12, t = rng.next_u32() % mesh.num_triangles();
+    LD v[3][3];
+    for (int k = 0; k < 3; ++k)
+      for (int a = 0; a < 3; ++a) v[k][a] = world(inst, mesh.indices[3 * t + k], a);
+    double x = u(), y = u();
+    if (x + y > 1.0) x = 1.0 - x, y = 1.0 - y;
+    const Vec3f d = normalize(Vec3f(u() - 0.5f, u() - 0.5f, u() - 0.5f));
+    const Vec3f e1(float(v[1][0] - v[0][0]), float(v[1][1] - v[0][1]), float(v[1][2] - v[0][2]));
+    const Vec3f e2(float(v[2][0] - v[0][0]), float(v[2][1] - v[0][1]), float(v[2][2] - v[0][2]));
+    if (std::fabs(dot(normalize(cross(e1, e2)), d)) < 0.3f) continue;
+    const LD t0 = 1e-3L * (0.5L + 1.5L * u());
+    Ray r{Vec3f(0.f), 0.f, d, INFINITY};
+    for (int a = 0; a < 3; ++a) r.org[a] = float(v[0][a] + x * (v[1][a] - v[0][a]) + y * (v[2][a] - v[0][a]) - t0 * d[a]);
+    rays.push_back(r);
+    aimed.push_back(inst);
+  }
+  // the exact t of ray r on the plane of instance inst's triangle prim (Cramer's rule in long double)
+  auto exact_t = [&](uint32_t inst, uint32_t prim, const Ray& r) {
+    LD v0[3], e1[3], e2[3], w[3], d[3];
+    for (int a = 0; a < 3; ++a) {
+      v0[a] = world(inst, mesh.indices[3 * prim], a);
+      e1[a] = world(inst, mesh.indices[3 * prim + 1], a) - v0[a];
+      e2[a] = world(inst, mesh.indices[3 * prim + 2], a) - v0[a];
+      w[a] = LD(r.org[a]) - v0[a];
+      d[a] = -LD(r.dir[a]);
+    }
+    auto det = [](const LD* a, const LD* b, const LD* c) {
+      return a[0] * (b[1] * c[2] - b[2] * c[1]) - b[0] * (a[1] * c[2] - a[2] * c[1]) + c[0] * (a[1] * b[2] - a[2] * b[1]);
+    };
+    return det(w, e1, e2) / det(d, e1, e2);
+  };
+  auto worst_ulps = [&](const std::vector<Hit>& hits, const std::vector<uint32_t>& ids, size_t* near) {
+    double worst = 0.0;
+    *near = 0;
+    for (size_t i = 0; i < hits.size(); ++i) {
+      if (!hits[i].valid()) continue;
+      const LD exact = exact_t(ids[i], hits[i].prim, rays[i]);
+      const float e = float(exact);
+      worst = std::max(worst, double(std::fabs(LD(hits[i].t) - exact)) / double(std::nextafter(e, INFINITY) - e));
+      *near += hits[i].t < 0.01f && ids[i] == aimed[i];
+    }
+    return worst;
+  };
+  std::vector<TraceOptions> variants;
+  for (AccelKind kind : structure_kinds()) variants.push_back(cpu(kind));
+  variants.push_back(cpu(AccelKind::Bvh));
+  variants.back().cpu_traversal = CpuTraversal::Scalar;
+  for (TraceOptions o : variants) {
+    const std::string what = std::string(to_string(o.accel)) + "/" + to_string(o.cpu_traversal);
+    Tracer refined(s, o);
+    o.refine_t = false;
+    Tracer raw(s, o);
+    std::vector<Hit> a(rays.size()), b(rays.size()), plain(rays.size());
+    std::vector<uint32_t> ia(rays.size()), ib(rays.size());
+    refined.closest_hit_instances(rays.data(), rays.size(), a.data(), InstanceArrays{nullptr, ia.data()});
+    raw.closest_hit_instances(rays.data(), rays.size(), b.data(), InstanceArrays{nullptr, ib.data()});
+    refined.closest_hit(rays.data(), rays.size(), plain.data());
+    size_t near_a = 0, near_b = 0;
+    EXPECT_LE(worst_ulps(a, ia, &near_a), 4.0) << what;
+    EXPECT_GT(worst_ulps(b, ib, &near_b), 100.0) << what << ": the traversal's t was expected to carry the coordinates' error";
+    EXPECT_GT(near_a, rays.size() * 9 / 10) << what;
+    for (size_t i = 0; i < rays.size(); ++i) {  // only t changed; the plain query refines alike
+      ASSERT_EQ(ia[i], ib[i]) << what << " ray " << i;
+      ASSERT_EQ(a[i].prim, b[i].prim) << what << " ray " << i;
+      ASSERT_EQ(a[i].u, b[i].u) << what << " ray " << i;
+      ASSERT_EQ(a[i].v, b[i].v) << what << " ray " << i;
+      ASSERT_EQ(std::memcmp(&a[i], &plain[i], sizeof(Hit)), 0) << what << " ray " << i;
+    }
+  }
+}
+
+/// Every hit of every ray (list_hits) as one vector per ray.
+std::vector<std::vector<Hit>> listed(Tracer& t, const std::vector<Ray>& rays, const HitFilter& f) {
+  std::vector<uint32_t> splits(rays.size() + 1);
+  std::vector<ListedHit> all;
+  t.list_hits(rays.data(), rays.size(), splits.data(), [&](size_t m) {
+    all.resize(m);
+    return all.data();
+  }, f);
+  std::vector<std::vector<Hit>> out(rays.size());
+  for (size_t i = 0; i < rays.size(); ++i)
+    for (uint32_t k = splits[i]; k < splits[i + 1]; ++k) {
+      EXPECT_EQ(all[k].ray, i);
+      out[i].push_back(all[k].hit);
+    }
+  return out;
+}
+
+TEST(Instances, MultiHitQueriesEqualTheFlattenedScene) {
+  // the multi-hit queries number primitives as the flattened scene does (instance-major, the own
+  // geometry last): random rays through the scene, with and without back-face culling
+  Scene s = instanced_scene(24, 17);
+  s.spheres.push_back(Sphere{Vec3f(4.f, 4.f, 0.5f), 1.2f});  // the own geometry's sphere, hit from outside and inside
+  const Scene flat = s.flattened();
+  ASSERT_EQ(flat.num_spheres(), 1u);
+  std::vector<Ray> rays(800);
+  Pcg32 rng(23);
+  const Aabb b = flat.bounds();
+  const float diag = length(b.extent());
+  for (Ray& r : rays) {
+    const Vec3f a = b.lo + (b.hi - b.lo) * Vec3f(rng.next_float(), rng.next_float(), rng.next_float());
+    const Vec3f c = b.lo + (b.hi - b.lo) * Vec3f(rng.next_float(), rng.next_float(), rng.next_float());
+    r = Ray{a - (c - a), 0.f, c - a, INFINITY};
+  }
+  Tracer ref(flat, cpu(AccelKind::Bvh));
+  std::vector<TraceOptions> variants;
+  for (AccelKind kind : structure_kinds()) variants.push_back(cpu(kind));
+  variants.push_back(cpu(AccelKind::Bvh));
+  variants.back().cpu_traversal = CpuTraversal::Scalar;
+  for (bool cull : {false, true}) {
+    const HitFilter f{cull};
+    std::vector<uint32_t> want_counts(rays.size());
+    ref.count_hits(rays.data(), rays.size(), want_counts.data(), f);
+    const std::vector<std::vector<Hit>> want_lists = listed(ref, rays, f);
+    std::vector<Hit> want_closest(rays.size());
+    std::vector<uint8_t> want_any(rays.size());
+    ref.closest_hit(rays.data(), rays.size(), want_closest.data(), f);
+    ref.any_hit(rays.data(), rays.size(), want_any.data(), f);
+    uint64_t total = 0;
+    for (uint32_t c : want_counts) total += c;
+    EXPECT_GT(total, cull ? rays.size() * 2 / 3 : rays.size() * 3 / 2);
+    for (const TraceOptions& o : variants) {
+      const std::string what = std::string(to_string(o.accel)) + "/" + to_string(o.cpu_traversal) + (cull ? " culled" : "");
+      Tracer t(s, o);
+      std::vector<uint32_t> counts(rays.size());
+      t.count_hits(rays.data(), rays.size(), counts.data(), f);
+      const std::vector<std::vector<Hit>> lists = listed(t, rays, f);
+      std::vector<Hit> closest(rays.size());
+      std::vector<uint8_t> any(rays.size());
+      t.closest_hit(rays.data(), rays.size(), closest.data(), f);
+      t.any_hit(rays.data(), rays.size(), any.data(), f);
+      // rounded differently (world triangles vs transformed rays), a ray through an edge may count
+      // another crossing: rare on random rays, and the rest equal
+      size_t differ = 0;
+      for (size_t i = 0; i < rays.size(); ++i) {
+        const bool same_count = counts[i] == want_counts[i] && lists[i].size() == want_lists[i].size();
+        const bool same_closest = closest[i].prim == want_closest[i].prim && any[i] == want_any[i];
+        if (!same_count || !same_closest) {
+          ++differ;
+          continue;
+        }
+        ASSERT_EQ(lists[i].size(), counts[i]) << what << " ray " << i;
+        const float tol = 1e-5f * (diag + length(rays[i].org)) / length(rays[i].dir);
+        for (size_t k = 0; k < lists[i].size(); ++k) {
+          EXPECT_EQ(lists[i][k].prim, want_lists[i][k].prim) << what << " ray " << i << " hit " << k;
+          EXPECT_NEAR(lists[i][k].t, want_lists[i][k].t, tol) << what << " ray " << i << " hit " << k;
+          if (k > 0) EXPECT_LE(lists[i][k - 1].t, lists[i][k].t) << what << " ray " << i;
+        }
+        if (closest[i].valid()) EXPECT_NEAR(closest[i].t, want_closest[i].t, tol) << what << " ray " << i;
+        if (!lists[i].empty()) EXPECT_EQ(std::memcmp(&lists[i][0], &closest[i], sizeof(Hit)), 0) << what << " ray " << i;
+      }
+      EXPECT_LE(differ, rays.size() / 200) << what;
+    }
+  }
+  // culling leaves hits out, and the non-culled filtered closest hit carries flattened ids too
+  Tracer t(s, cpu(AccelKind::Bvh));
+  std::vector<uint32_t> all(rays.size()), front(rays.size());
+  t.count_hits(rays.data(), rays.size(), all.data());
+  t.count_hits(rays.data(), rays.size(), front.data(), HitFilter{true});
+  uint64_t na = 0, nf = 0;
+  for (size_t i = 0; i < rays.size(); ++i) na += all[i], nf += front[i];
+  EXPECT_LT(nf, na * 3 / 4);
+  EXPECT_GT(nf, na / 4);
+  std::vector<Hit> local(rays.size()), flat_ids(rays.size());
+  std::vector<uint32_t> ids(rays.size());
+  t.closest_hit_instances(rays.data(), rays.size(), local.data(), InstanceArrays{nullptr, ids.data()});
+  t.closest_hit(rays.data(), rays.size(), flat_ids.data(), HitFilter{});
+  const std::vector<uint32_t> first = first_ids(s);
+  for (size_t i = 0; i < rays.size(); ++i)
+    if (local[i].valid()) {
+      ASSERT_EQ(flat_ids[i].prim, first[ids[i]] + local[i].prim) << "ray " << i;
+      ASSERT_EQ(flat_ids[i].t, local[i].t) << "ray " << i;
+    }
+  // after update_instances the walks see the new placement
+  std::vector<Transform3x4> moved;
+  for (const Instance& in : s.instances) {
+    moved.push_back(in.transform);
+    moved.back().m[2][3] += 0.75f;
+  }
+  t.update_instances(moved.data(), nullptr, moved.size());
+  Scene s2 = s;
+  for (size_t i = 0; i < moved.size(); ++i) s2.instances[i].transform = moved[i];
+  Tracer fresh(s2, cpu(AccelKind::Bvh));
+  std::vector<uint32_t> c1(rays.size()), c2(rays.size());
+  t.count_hits(rays.data(), rays.size(), c1.data(), HitFilter{true});
+  fresh.count_hits(rays.data(), rays.size(), c2.data(), HitFilter{true});
+  EXPECT_EQ(c1, c2);
+  EXPECT_NE(c1, front);
 }
 
 /// A glTF of two meshes: mesh 0 (a triangle) used by three nodes, one of them a child with its
@@ -565,6 +878,23 @@ TEST(Instances, TraceCommandWritesInstanceIds) {
   EXPECT_NE(std::system((std::string(CUTRACE_CLI_PATH) + " trace " + dir + "s.json -q --rays " + dir + "r.rays -o " + dir +
                          "h.hits --instance-ids " + dir + "i.u32 2>/dev/null").c_str()),
             0);  // --instance-ids without --keep-instances
+  // the multi-hit queries from the command line: the flattened scene's counts
+  ASSERT_EQ(std::system((std::string(CUTRACE_CLI_PATH) + " trace " + dir + "s.json -q --device cpu --keep-instances --query count "
+                         "--cull-back-faces --rays " + dir + "r.rays -o " + dir + "c.u32").c_str()),
+            0);
+  Tracer flat(load_scene(dir + "s.json", keep).flattened(), cpu(AccelKind::Bvh));
+  std::vector<uint32_t> counts(rays.size());
+  flat.count_hits(rays.data(), rays.size(), counts.data(), HitFilter{true});
+  const std::string counted = read_file_string(dir + "c.u32");
+  ASSERT_EQ(counted.size(), 4 * rays.size());
+  uint64_t total = 0;
+  for (size_t i = 0; i < rays.size(); ++i) {
+    uint32_t c;
+    std::memcpy(&c, counted.data() + 4 * i, 4);
+    EXPECT_EQ(c, counts[i]) << "ray " << i;
+    total += c;
+  }
+  EXPECT_GT(total, 0u);
 }
 
 }  // namespace

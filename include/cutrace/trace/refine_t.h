@@ -54,14 +54,13 @@ CT_HDI double ray_segment_t(const double* o, const double* d, const double* a, c
   return (dw + s * dv) / dd;
 }
 
-/// The exact t of triangle hit p of ray r, in double: where the ray meets the triangle's plane
-/// (Cramer's rule, arranged as Möller–Trumbore) when that point lies in the triangle; otherwise —
-/// the watertight test took the hit at the rounding of an edge or vertex, and the plane may meet
-/// the ray far from it — where the ray passes closest to the edge or vertex it went past, which
-/// is where it crosses the neighbour sharing that edge. NaN or ±inf for a degenerate triangle.
-CT_HDI double exact_hit_t(const PackedPrim& p, const Ray& r) {
-  const double v0[3] = {p.p0.x, p.p0.y, p.p0.z}, v1[3] = {p.p1.x, p.p1.y, p.p1.z}, v2[3] = {p.p2.x, p.p2.y, p.p2.z};
-  const double o[3] = {r.org.x, r.org.y, r.org.z}, d[3] = {r.dir.x, r.dir.y, r.dir.z};
+/// The exact t of a triangle hit of the ray o + t·d, in double, from the triangle's vertices
+/// v0, v1, v2: where the ray meets the triangle's plane (Cramer's rule, arranged as Möller–Trumbore)
+/// when that point lies in the triangle; otherwise — the watertight test took the hit at the
+/// rounding of an edge or vertex, and the plane may meet the ray far from it — where the ray passes
+/// closest to the edge or vertex it went past, which is where it crosses the neighbour sharing
+/// that edge. NaN or ±inf for a degenerate triangle.
+CT_HDI double exact_hit_t(const double* v0, const double* v1, const double* v2, const double* o, const double* d) {
   const double e1x = v1[0] - v0[0], e1y = v1[1] - v0[1], e1z = v1[2] - v0[2];
   const double e2x = v2[0] - v0[0], e2y = v2[1] - v0[1], e2z = v2[2] - v0[2];
   const double px = d[1] * e2z - d[2] * e2y, py = d[2] * e2x - d[0] * e2z, pz = d[0] * e2y - d[1] * e2x;  // d × e2
@@ -86,10 +85,27 @@ CT_HDI double exact_hit_t(const PackedPrim& p, const Ray& r) {
   return ray_segment_t(o, d, v1, v2);
 }
 
+/// exact_hit_t of triangle record p and ray r.
+CT_HDI double exact_hit_t(const PackedPrim& p, const Ray& r) {
+  const double v0[3] = {p.p0.x, p.p0.y, p.p0.z}, v1[3] = {p.p1.x, p.p1.y, p.p1.z}, v2[3] = {p.p2.x, p.p2.y, p.p2.z};
+  const double o[3] = {r.org.x, r.org.y, r.org.z}, d[3] = {r.dir.x, r.dir.y, r.dir.z};
+  return exact_hit_t(v0, v1, v2, o, d);
+}
+
 /// Bound on the error of the traversal's t, relative to the magnitudes it is computed from (the
 /// origin's and the vertices' coordinates over the direction's): far above the watertight test's
 /// few ulps at any angle but the most grazing.
 constexpr double kRefineWindow = 1.0 / 1024.0;
+
+/// Replaces h.t by the exact t `t` of its hit of `ray` (exact_hit_t), clamped into [tmin, tmax],
+/// unless t lies farther from the traversal's than kRefineWindow allows (grazing, degenerate, NaN);
+/// `magnitude` is the largest coordinate of the ray's origin and the triangle's vertices.
+CT_HDI void take_refined_t(double t, float magnitude, const Ray& ray, Hit& h) {
+  const double window = kRefineWindow * (double(fabsf(h.t)) + double(magnitude) / double(max_abs_component(ray.dir)));
+  if (!(fabs(t - double(h.t)) <= window)) return;  // grazing, degenerate or NaN: the traversal's t stands
+  const float f = float(t);
+  h.t = f < ray.tmin ? ray.tmin : (f > ray.tmax ? ray.tmax : f);
+}
 
 /// Replaces the t of triangle hit h of `ray` (the ray as the caller gave it) by exact_hit_t,
 /// clamped into [tmin, tmax]; misses, spheres and degenerate cases are left as they are.
@@ -97,13 +113,9 @@ CT_HDI void refine_hit_t(const RefineView& v, const Ray& ray, Hit& h) {
   if (!h.valid() || h.prim >= v.num_prims) return;
   const PackedPrim& p = v.prims[v.slot_of_id ? v.slot_of_id[h.prim] : h.prim];
   if (p.kind != kPrimTriangle) return;
-  const double t = exact_hit_t(p, ray);
   const float m = refine_larger(refine_larger(max_abs_component(ray.org), max_abs_component(p.p0)),
                                 refine_larger(max_abs_component(p.p1), max_abs_component(p.p2)));
-  const double window = kRefineWindow * (double(fabsf(h.t)) + double(m) / double(max_abs_component(ray.dir)));
-  if (!(fabs(t - double(h.t)) <= window)) return;  // grazing, degenerate or NaN: the traversal's t stands
-  const float f = float(t);
-  h.t = f < ray.tmin ? ray.tmin : (f > ray.tmax ? ray.tmax : f);
+  take_refined_t(exact_hit_t(p, ray), m, ray, h);
 }
 
 }  // namespace cutrace

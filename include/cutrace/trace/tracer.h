@@ -14,6 +14,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "cutrace/accel/accel.h"
 #include "cutrace/accel/leaf.h"
@@ -141,7 +142,8 @@ struct KernelInfo {
   int max_warps_per_sm = 0;     ///< the SM's limit: occupancy = active / max
 };
 
-/// What the last Tracer::update_vertices did.
+/// What the last Tracer::update_vertices or update_instances did (update_instances: rebuilt, the top
+/// level's SAH cost before in sah_cost_build, the rebuild with its uploads in rebuild_ms).
 struct UpdateStats {
   bool refit = false;    ///< the boxes were refit over the structure's topology (bvh, bvh-stackless, cwbvh)
   bool rebuilt = false;  ///< the structure was built anew: another kind, or the SAH cost past rebuild_ratio
@@ -232,7 +234,7 @@ class Tracer {
   // ---- instanced scenes (a Tracer over a Scene with instances; docs/instancing.md). Hits carry the
   // primitive id within the instance's mesh; the instance id comes out in InstanceArrays. The plain
   // closest_hit/any_hit calls above run the same traversal with TraceOptions::ray_mask and drop
-  // the instance ids. The multi-hit queries refuse instanced scenes (cutrace::Error).
+  // the instance ids. The multi-hit (HitFilter) queries give flattened ids (docs/instancing.md).
 
   /// Whether the Tracer traces a two-level scene.
   bool instanced() const { return instanced_; }
@@ -253,6 +255,14 @@ class Tracer {
   /// Throws cutrace::Error, changing nothing, when count is not the scene's vertex count, a position
   /// is not finite, or the Tracer was made from a structure rather than a Scene.
   const UpdateStats& update_vertices(const Vec3f* positions, size_t count);
+  /// Instanced Tracers: new transforms (`transforms`, or null to keep them) and/or masks (`masks`,
+  /// or null) for the scene's `count` instances, in id order. The meshes' structures stay; the top
+  /// level is rebuilt over the new world boxes (build_top_level) and, on CUDA, it and the instance
+  /// records are uploaded again. The answers are then those of a Tracer made from the scene with
+  /// the new instances. Throws cutrace::Error, changing nothing, when the Tracer has no instances,
+  /// both arrays are null, count is not the scene's instance count, or a transform is not finite
+  /// or not invertible (the error names the instance).
+  const UpdateStats& update_instances(const Transform3x4* transforms, const uint32_t* masks, size_t count);
   const UpdateStats& last_update() const { return update_; }
 
   const TraceOptions& options() const { return opt_; }
@@ -273,6 +283,8 @@ class Tracer {
   std::unique_ptr<const FaceTable> faces_;  ///< normals and spheres in id order (culling)
   std::unique_ptr<Walker> walker_;  ///< made on the first multi-hit query
   bool instanced_ = false;          ///< a two-level scene (backend_ is an instances backend)
+  size_t scene_instances_ = 0;      ///< Scene::instances.size() (placed_ may add the scene's own geometry)
+  std::vector<Instance> placed_;    ///< every instance as the top level is built over now, id order
   Walker& walker();
   void trace_instances(bool any_hit, const Ray* rays, size_t n, Hit* hits, uint8_t* occ, const InstanceArrays& arrays,
                        TraversalStats* stats, bool on_device, void* stream);

@@ -39,7 +39,13 @@ struct WideMeshLevel {
 
 class CpuInstancesBackend final : public Backend {
  public:
-  CpuInstancesBackend(BuiltInstances built, const TraceOptions& opt) : opt_(opt), built_(std::move(built)) {
+  CpuInstancesBackend(BuiltInstances built, const TraceOptions& opt)
+      : opt_(opt), built_(std::move(built)), refine_tables_(InstancesRefineTables::of(built_)) {
+    for (size_t m = 0; m < built_.meshes.size(); ++m) {
+      const std::vector<uint32_t>& slots = refine_tables_.mesh_slots[m];
+      mesh_refine_.push_back(RefineView{built_.meshes[m].prims.data(), slots.empty() ? nullptr : slots.data(),
+                                        uint32_t(built_.meshes[m].prims.size())});
+    }
     if (built_.kind != AccelKind::Bvh || opt.cpu_traversal == CpuTraversal::Scalar) return;
     isa_ = resolve_cpu_isa(opt.cpu_traversal);
     const auto t0 = std::chrono::steady_clock::now();
@@ -63,8 +69,8 @@ class CpuInstancesBackend final : public Backend {
   }
   void closest_hit_device(const Ray*, size_t, Hit*, TraversalStats*, void*, TraceTiming&) override { host_only(); }
   void any_hit_device(const Ray*, size_t, uint8_t*, TraversalStats*, void*, TraceTiming&) override { host_only(); }
-  /// Instanced scenes are not refit (Tracer::update_vertices refuses them) and their t is the
-  /// traversal's (no refinement through the instance transforms yet: docs/instancing.md).
+  /// Instanced scenes are not refit (Tracer::update_vertices refuses them); their t is refined
+  /// through the instance transforms (refine_instanced_hit_t), not by refine_view.
   bool refit(const std::vector<PackedPrim>&, RefitReport&) override { return false; }
   RefineView refine_view() const override { return {}; }
   size_t accel_bytes() const override {
@@ -75,6 +81,16 @@ class CpuInstancesBackend final : public Backend {
   const AccelBuildStats& build_stats() const override { return built_.stats; }
   KernelInfo kernel_info(bool) const override { return KernelInfo{}; }
   void set_image_width(uint32_t) override {}
+
+  InstancedSurfaces instanced_surfaces() const override {
+    refine_tables_.require_flat_ids();
+    return InstancedSurfaces{refine_view_of_instances(), refine_tables_.first_prim.data(), uint32_t(refine_tables_.flat_prims)};
+  }
+
+  void update_instances(const std::vector<Instance>& instances) override {
+    built_.set_top_level(build_top_level(built_.meshes, instances, opt_.build), instances);
+    refine_tables_.index_records(built_.records);
+  }
 
   void trace_instances(const InstanceCall& c, TraceTiming& timing) override {
     if (c.on_device) host_only();
@@ -97,6 +113,11 @@ class CpuInstancesBackend final : public Backend {
   }
 
  private:
+  InstancesRefineView refine_view_of_instances() const {
+    return InstancesRefineView{built_.records.data(), refine_tables_.record_of_id.data(), mesh_refine_.data(),
+                               uint32_t(built_.records.size())};
+  }
+
   [[noreturn]] static void host_only() {
     throw Error("the CPU backend takes host arrays; the *_device queries need the CUDA backend");
   }
@@ -104,15 +125,20 @@ class CpuInstancesBackend final : public Backend {
   template <class Mesh>
   void run(const std::vector<typename Mesh::View>& views, const InstanceCall& c) const {
     const InstancesView<Mesh> v{built_.top_view(), built_.records.data(), views.data(), built_.rebase};
+    const InstancesRefineView rv = refine_view_of_instances();
+    const bool refine = refine_t;
+    const uint32_t* first_prim = flat_ids ? instanced_surfaces().first_prim : nullptr;
     auto loop = [&](auto any_tag, auto stats_tag) {
       constexpr bool AnyHit = decltype(any_tag)::value, Stats = decltype(stats_tag)::value;
       parallel_for(c.n, kRayGrain, opt_.threads, [&](size_t b, size_t e) {
         for (size_t i = b; i < e; ++i) {
           const uint32_t mask = c.ray_masks ? c.ray_masks[i] : c.ray_mask;
-          const InstanceHit h = trace_instanced_ray<Mesh, AnyHit, Stats>(v, c.rays[i], mask, Stats ? c.stats + i : nullptr);
+          InstanceHit h = trace_instanced_ray<Mesh, AnyHit, Stats>(v, c.rays[i], mask, Stats ? c.stats + i : nullptr);
           if (AnyHit) {
             c.occ[i] = h.hit.valid();
           } else {
+            if (refine) refine_instanced_hit_t(rv, c.rays[i], h.instance, h.hit);
+            if (first_prim && h.hit.valid()) h.hit.prim += first_prim[h.instance];
             c.hits[i] = h.hit;
             if (c.instance_ids) c.instance_ids[i] = h.instance;
           }
@@ -129,6 +155,8 @@ class CpuInstancesBackend final : public Backend {
   BuiltInstances built_;
   CpuIsa isa_ = CpuIsa::Portable;
   std::vector<WideBvhCpu> wide_;  ///< bvh meshes in the wide layout (empty: the structures' own traversal)
+  InstancesRefineTables refine_tables_;
+  std::vector<RefineView> mesh_refine_;  ///< per mesh, over built_.meshes[m].prims
 };
 
 }  // namespace

@@ -15,10 +15,14 @@ namespace {
 
 constexpr size_t kGrain = 4096;  // elements per work item of the cheap per-ray steps
 
-/// The executor of walk.h on the host. Scratch lives as long as the walker (it only grows).
+/// The executor of walk.h on the host over a flat or a two-level scene (FlatWalk, InstancedWalk).
+/// Scratch lives as long as the walker (it only grows).
+template <class Walk>
 class HostExec {
  public:
-  HostExec(Backend& b, FaceView faces, unsigned threads) : backend_(b), faces_(faces), threads_(threads) {}
+  using Faces = typename Walk::Faces;
+  using Refine = typename Walk::Refine;
+  HostExec(Backend& b, Faces faces, unsigned threads) : backend_(b), faces_(faces), threads_(threads) {}
 
   /// Where the queries of the next call add their time.
   void time_into(TraceTiming& t) {
@@ -30,15 +34,15 @@ class HostExec {
   Hit* hits(size_t n) { return grow(hits_, n); }
   Hit* best(size_t n) { return grow(best_, n); }
   uint32_t* counts(size_t n) { return grow(counts_, n); }
-  FaceView faces() const { return faces_; }
-  const RefineView* refine() {
-    refine_ = backend_.refine_view();
+  Faces faces() const { return faces_; }
+  const Refine* refine() {
+    refine_ = Walk::refine(backend_);
     return backend_.refine_t ? &refine_ : nullptr;
   }
 
   void closest(const Ray* rays, size_t n, Hit* hits) {
     TraceTiming t;
-    const UnrefinedQueries raw(backend_);
+    const QueryScope inner(backend_, false, true);  // unrefined, flattened ids
     backend_.closest_hit(rays, n, hits, nullptr, t);
     timing_->trace_ms += t.trace_ms;
   }
@@ -83,8 +87,8 @@ class HostExec {
   }
 
   Backend& backend_;
-  FaceView faces_;
-  RefineView refine_;
+  Faces faces_;
+  Refine refine_;
   unsigned threads_;
   TraceTiming* timing_ = nullptr;
   std::vector<Ray> rays_;
@@ -92,9 +96,10 @@ class HostExec {
   std::vector<uint32_t> counts_;
 };
 
+template <class Walk>
 class HostWalker final : public Walker {
  public:
-  HostWalker(Backend& b, const FaceTable& faces, unsigned threads) : exec_(b, faces.view(), threads) {}
+  HostWalker(Backend& b, typename Walk::Faces faces, unsigned threads) : exec_(b, faces, threads) {}
 
   void closest(const WalkCall& c, Hit* out, TraceTiming& t) override { walk::closest_culled(exec(c, t), c.rays, c.n, out); }
   void any(const WalkCall& c, uint8_t* out, TraceTiming& t) override { walk::any_culled(exec(c, t), c.rays, c.n, out); }
@@ -104,19 +109,22 @@ class HostWalker final : public Walker {
   }
 
  private:
-  HostExec& exec(const WalkCall& c, TraceTiming& t) {
+  HostExec<Walk>& exec(const WalkCall& c, TraceTiming& t) {
     if (c.on_device) throw Error("the CPU backend takes host arrays; the *_device queries need the CUDA backend");
     exec_.time_into(t);
     return exec_;
   }
 
-  HostExec exec_;
+  HostExec<Walk> exec_;
 };
 
 }  // namespace
 
 std::unique_ptr<Walker> make_host_walker(Backend& backend, const FaceTable& faces, unsigned threads) {
-  return std::make_unique<HostWalker>(backend, faces, threads);
+  return std::make_unique<HostWalker<FlatWalk>>(backend, faces.view(), threads);
+}
+std::unique_ptr<Walker> make_instanced_host_walker(Backend& backend, unsigned threads) {
+  return std::make_unique<HostWalker<InstancedWalk>>(backend, backend.instanced_surfaces(), threads);
 }
 
 }  // namespace cutrace

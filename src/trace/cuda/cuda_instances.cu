@@ -33,6 +33,20 @@ __global__ void __launch_bounds__(kInstanceBlock)
   }
 }
 
+/// After the traversal, a pass of its own (as the flat scenes' refine_hit_t kernel), one thread per
+/// closest hit: t refined through the instance transforms (`refine`), then (first_prim not null)
+/// the primitive id made the flattened scene's (Backend::flat_ids).
+__global__ void __launch_bounds__(kInstanceBlock)
+    finish_instances_kernel(InstancesRefineView v, bool refine, const uint32_t* first_prim, const Ray* rays, uint32_t n,
+                            Hit* hits, const uint32_t* instance_ids) {
+  const uint32_t i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i >= n) return;
+  Hit h = hits[i];
+  if (refine) refine_instanced_hit_t(v, rays[i], instance_ids[i], h);
+  if (first_prim && h.valid()) h.prim += first_prim[instance_ids[i]];
+  hits[i] = h;
+}
+
 class CudaInstancesBackend final : public Backend {
  public:
   CudaInstancesBackend(BuiltInstances built, const TraceOptions& opt) : opt_(opt), built_(std::move(built)) {
@@ -57,6 +71,17 @@ class CudaInstancesBackend final : public Backend {
       mesh_views_.allocate(views.size() * sizeof(views[0]), "mesh views");
       mesh_views_.upload(reinterpret_cast<const uint8_t*>(views.data()), views.size() * sizeof(views[0]));
     });
+    tables_ = InstancesRefineTables::of(built_);
+    const InstancesRefineTables& tables = tables_;
+    std::vector<RefineView> refine(built_.meshes.size());
+    slots_.resize(built_.meshes.size());
+    for (size_t m = 0; m < built_.meshes.size(); ++m) {
+      if (!tables.mesh_slots[m].empty()) slots_[m] = cuda::to_device(tables.mesh_slots[m], "primitive slots");
+      refine[m] = RefineView{prims_[m].get(), slots_[m].get(), uint32_t(built_.meshes[m].prims.size())};
+    }
+    mesh_refine_ = cuda::to_device(refine, "mesh refinement views");
+    record_of_id_ = cuda::to_device(tables.record_of_id, "instance record slots");
+    first_prim_ = cuda::to_device(tables.first_prim, "instances' first primitive ids");
     cuda::check(cudaDeviceSynchronize(), "uploading the instanced scene");
   }
 
@@ -74,8 +99,8 @@ class CudaInstancesBackend final : public Backend {
                       TraceTiming& timing) override {
     trace_instances({true, d_rays, n, nullptr, opt_.ray_mask, nullptr, nullptr, d_occ, d_stats, true, stream}, timing);
   }
-  /// Instanced scenes are not refit (Tracer::update_vertices refuses them) and their t is the
-  /// traversal's (no refinement through the instance transforms yet: docs/instancing.md).
+  /// Instanced scenes are not refit (Tracer::update_vertices refuses them); their t is refined
+  /// through the instance transforms (finish_instances_kernel), not by refine_view.
   bool refit(const std::vector<PackedPrim>&, RefitReport&) override { return false; }
   RefineView refine_view() const override { return {}; }
   size_t accel_bytes() const override {
@@ -97,11 +122,40 @@ class CudaInstancesBackend final : public Backend {
   }
   void set_image_width(uint32_t) override {}  // rays are taken in the order given
 
+  InstancedSurfaces instanced_surfaces() const override {
+    tables_.require_flat_ids();
+    return InstancedSurfaces{refine_view_of_instances(), first_prim_.get(), uint32_t(tables_.flat_prims)};
+  }
+
+  void update_instances(const std::vector<Instance>& instances) override {
+    TopLevel t = build_top_level(built_.meshes, instances, opt_.build);
+    const cuda::DeviceScope on(opt_.device_index);
+    DeviceBuffer<BvhNode> top = cuda::to_device(t.nodes, "top-level BVH");
+    DeviceBuffer<InstanceRecord> records = cuda::to_device(t.records, "instance records");
+    InstancesRefineTables tables = tables_;
+    tables.index_records(t.records);
+    DeviceBuffer<uint32_t> record_of_id = cuda::to_device(tables.record_of_id, "instance record slots");
+    // every stream of the device drained: no query still reads the arrays replaced here
+    cuda::check(cudaDeviceSynchronize(), "uploading the instances' top level");
+    top_ = std::move(top);
+    records_ = std::move(records);
+    record_of_id_ = std::move(record_of_id);
+    tables_ = std::move(tables);
+    built_.set_top_level(std::move(t), instances);
+  }
+
   void trace_instances(const InstanceCall& c, TraceTiming& timing) override {
     if (c.n == 0) return;
     if (c.n > 0xFFFFFFFFull) throw Error("at most 2^32-1 rays per call");
     const cuda::DeviceScope on(opt_.device_index);
-    if (c.on_device) return launch(c, static_cast<cudaStream_t>(c.stream), timing);
+    if (c.on_device) {
+      InstanceCall d = c;
+      if (finishes(c) && !c.instance_ids) {
+        d_ids_.reserve(c.n, "instance ids");
+        d.instance_ids = d_ids_.get();
+      }
+      return launch(d, static_cast<cudaStream_t>(c.stream), timing);
+    }
     // host arrays: staged through device buffers
     d_rays_.reserve(c.n, "rays");
     d_rays_.upload(c.rays, c.n);
@@ -119,7 +173,7 @@ class CudaInstancesBackend final : public Backend {
       d_hits_.reserve(c.n, "hits");
       d.hits = d_hits_.get();
     }
-    if (c.instance_ids) {
+    if (c.instance_ids || finishes(c)) {
       d_ids_.reserve(c.n, "instance ids");
       d.instance_ids = d_ids_.get();
     }
@@ -149,6 +203,12 @@ class CudaInstancesBackend final : public Backend {
                 to_string(built_.kind) + "'");
   }
 
+  /// Whether a closest-hit call needs finish_instances_kernel (which reads the instance ids).
+  bool finishes(const InstanceCall& c) const { return !c.any_hit && (refine_t || flat_ids); }
+  InstancesRefineView refine_view_of_instances() const {
+    return InstancesRefineView{records_.get(), record_of_id_.get(), mesh_refine_.get(), uint32_t(built_.records.size())};
+  }
+
   /// The kernel over device arrays.
   void launch(const InstanceCall& c, cudaStream_t s, TraceTiming& timing) {
     const uint32_t n = uint32_t(c.n);
@@ -169,6 +229,12 @@ class CudaInstancesBackend final : public Backend {
       else c.stats ? go(F{}, T{}) : go(F{}, F{});
     });
     cuda::check_launch("instances trace kernel");
+    if (finishes(c)) {
+      const uint32_t* first = flat_ids ? instanced_surfaces().first_prim : nullptr;
+      finish_instances_kernel<<<blocks, kInstanceBlock, 0, s>>>(refine_view_of_instances(), refine_t, first, c.rays, n, c.hits,
+                                                                 c.instance_ids);
+      cuda::check_launch("instances refine kernel");
+    }
     timing.trace_ms = timer.stop(s);
   }
 
@@ -179,6 +245,11 @@ class CudaInstancesBackend final : public Backend {
   std::vector<DeviceBuffer<PackedPrim>> prims_;
   std::vector<DeviceBuffer<uint8_t>> blobs_;
   DeviceBuffer<uint8_t> mesh_views_;  ///< MeshLevel<Accel>::View per mesh (device pointers)
+  std::vector<DeviceBuffer<uint32_t>> slots_;  ///< per mesh: id → slot of its primitives (empty: the same)
+  DeviceBuffer<RefineView> mesh_refine_;      ///< per mesh, over prims_ and slots_
+  DeviceBuffer<uint32_t> record_of_id_;       ///< instance id → index into records_
+  DeviceBuffer<uint32_t> first_prim_;         ///< InstancesRefineTables::first_prim
+  InstancesRefineTables tables_;              ///< the host copies
   DeviceBuffer<Ray> d_rays_;
   DeviceBuffer<uint32_t> d_masks_;
   DeviceBuffer<Hit> d_hits_;

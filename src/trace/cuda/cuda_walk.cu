@@ -35,16 +35,28 @@ T* reserved(DeviceBuffer<T>& b, size_t n, const char* what) {
   return b.get();
 }
 
-/// The executor of walk.h on the device.
+/// A flat scene's FaceTable in device memory.
+struct DeviceFaces {
+  DeviceBuffer<Vec3f> normals;
+  DeviceBuffer<Sphere> spheres;
+  FaceView view{};
+
+  explicit DeviceFaces(const FaceTable& t) {
+    normals = cuda::to_device(t.tri_normal, "triangle normals");
+    spheres = cuda::to_device(t.spheres, "spheres");
+    cuda::check(cudaDeviceSynchronize(), "uploading the face table");
+    view = FaceView{normals.get(), spheres.get(), uint32_t(t.tri_normal.size()), uint32_t(t.tri_normal.size() + t.spheres.size())};
+  }
+};
+
+/// The executor of walk.h on the device over a flat or a two-level scene (FlatWalk, InstancedWalk;
+/// `faces` in device memory).
+template <class Walk>
 class DeviceExec {
  public:
-  DeviceExec(Backend& b, const FaceTable& t) : backend_(b) {
-    normals_ = cuda::to_device(t.tri_normal, "triangle normals");
-    spheres_ = cuda::to_device(t.spheres, "spheres");
-    cuda::check(cudaDeviceSynchronize(), "uploading the face table");
-    faces_ = FaceView{normals_.get(), spheres_.get(), uint32_t(t.tri_normal.size()),
-                      uint32_t(t.tri_normal.size() + t.spheres.size())};
-  }
+  using Faces = typename Walk::Faces;
+  using Refine = typename Walk::Refine;
+  DeviceExec(Backend& b, Faces faces) : backend_(b), faces_(faces) {}
   /// The stream and timing of the next call.
   void bind(cudaStream_t s, TraceTiming& t) {
     s_ = s;
@@ -56,15 +68,15 @@ class DeviceExec {
   Hit* hits(size_t n) { return reserved(hits_, n, "hits"); }
   Hit* best(size_t n) { return reserved(best_, n, "hits"); }
   uint32_t* counts(size_t n) { return reserved(counts_, n, "hit counts"); }
-  FaceView faces() const { return faces_; }
-  const RefineView* refine() {
-    refine_ = backend_.refine_view();
+  Faces faces() const { return faces_; }
+  const Refine* refine() {
+    refine_ = Walk::refine(backend_);
     return backend_.refine_t ? &refine_ : nullptr;
   }
 
   void closest(const Ray* rays, size_t n, Hit* hits) {
     TraceTiming t;
-    const UnrefinedQueries raw(backend_);
+    const QueryScope inner(backend_, false, true);  // unrefined, flattened ids
     backend_.closest_hit_device(rays, n, hits, nullptr, s_, t);
     timing_->trace_ms += t.trace_ms;
   }
@@ -120,10 +132,8 @@ class DeviceExec {
 
  private:
   Backend& backend_;
-  DeviceBuffer<Vec3f> normals_;
-  DeviceBuffer<Sphere> spheres_;
-  FaceView faces_{};
-  RefineView refine_;
+  Faces faces_;
+  Refine refine_;
   cudaStream_t s_ = nullptr;
   TraceTiming* timing_ = nullptr;
   DeviceBuffer<Ray> rays_, staged_rays_;
@@ -134,9 +144,12 @@ class DeviceExec {
   DeviceBuffer<ListedHit> staged_list_;
 };
 
+template <class Walk>
 class DeviceWalker final : public Walker {
  public:
-  DeviceWalker(Backend& b, const FaceTable& t) : ex_(b, t) {}
+  /// `owned`: the faces' device arrays when the walker made them (flat scenes), else null.
+  DeviceWalker(Backend& b, typename Walk::Faces faces, std::unique_ptr<DeviceFaces> owned)
+      : owned_(std::move(owned)), ex_(b, faces) {}
 
   void closest(const WalkCall& c, Hit* out, TraceTiming& t) override {
     run<Hit>(c, out, c.n, t, [&](const Ray* r, Hit* o) { walk::closest_culled(ex_, r, c.n, o); });
@@ -175,13 +188,19 @@ class DeviceWalker final : public Walker {
     ex_.download(out, d_out, count * sizeof(T));
   }
 
-  DeviceExec ex_;
+  std::unique_ptr<DeviceFaces> owned_;
+  DeviceExec<Walk> ex_;
 };
 
 }  // namespace
 
 std::unique_ptr<Walker> make_device_walker(Backend& backend, const FaceTable& faces) {
-  return std::make_unique<DeviceWalker>(backend, faces);
+  auto owned = std::make_unique<DeviceFaces>(faces);
+  const FaceView view = owned->view;
+  return std::make_unique<DeviceWalker<FlatWalk>>(backend, view, std::move(owned));
+}
+std::unique_ptr<Walker> make_instanced_device_walker(Backend& backend) {
+  return std::make_unique<DeviceWalker<InstancedWalk>>(backend, backend.instanced_surfaces(), nullptr);
 }
 
 }  // namespace cutrace
