@@ -126,7 +126,8 @@ class InstancedScene {
           nb::module_::import_("numpy").attr("ascontiguousarray")(triangles, "dtype"_a = "uint32"));
       if (v.ndim() != 2 || v.shape(1) != 3) throw nb::value_error("vertex_positions must have shape (N, 3)");
       if (t.ndim() != 2 || t.shape(1) != 3) throw nb::value_error("triangle_indices must have shape (M, 3)");
-      for (size_t i = 0; i < v.shape(0); ++i) mesh.positions.push_back(Vec3f(v(i, 0), v(i, 1), v(i, 2)));
+      const float* f = v.data();
+      for (size_t i = 0; i < v.shape(0); ++i) mesh.positions.push_back(Vec3f(f[3 * i], f[3 * i + 1], f[3 * i + 2]));
       for (size_t i = 0; i < 3 * t.shape(0); ++i) {
         if (t.data()[i] >= v.shape(0))
           throw nb::value_error(("triangle_indices: index " + std::to_string(t.data()[i]) + " of triangle " +

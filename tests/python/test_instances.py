@@ -33,15 +33,15 @@ def meshes():
     return [(ico.vertices, ico.triangles), ((knot.vertices - knot.vertices.mean(axis=0)) * s, knot.triangles)]
 
 
-def build(meshes, transforms, masks=None, accel="bvh"):
+def build(meshes, transforms, masks=None, accel="bvh", mesh_ids=None):
     """The InstancedScene and the flat RaycastingScene of the same instances (one geometry each, so
-    its geometry ids are the instance ids)."""
+    its geometry ids are the instance ids); instance i places mesh mesh_ids[i] (default i mod 2)."""
     inst = cutrace.InstancedScene(device="cpu", accel=accel)
     for v, t in meshes:
         inst.add_mesh(v, t)
     flat = cutrace.RaycastingScene(device="cpu", accel="bvh")
     for i, tr in enumerate(transforms):
-        m = i % len(meshes)
+        m = i % len(meshes) if mesh_ids is None else mesh_ids[i]
         assert inst.add_instance(m, tr, 0xFFFFFFFF if masks is None else int(masks[i])) == i
         assert flat.add_triangles(placed(meshes[m][0], tr), meshes[m][1]) == i
     return inst, flat
@@ -107,7 +107,7 @@ def test_ray_masks_select_instances(rng, meshes):
         if not seen:
             assert np.all(got["geometry_ids"][rows] == INVALID) and not occ[rows].any()
             continue
-        sub, _ = build(meshes, [transforms[i] for i in seen])
+        sub, _ = build(meshes, [transforms[i] for i in seen], mesh_ids=[i % len(meshes) for i in seen])
         want = sub.cast_rays(rays[rows])
         ids = np.where(want["geometry_ids"] == INVALID, INVALID, np.asarray(seen + [0], np.uint32)[np.minimum(want["geometry_ids"], len(seen))])
         # another top level (other world boxes, other re-basing of far rays): equal up to rounding
