@@ -666,6 +666,23 @@ def instances_section(instanced, recs):
     return out + [""]
 
 
+def instance_updates_section(updates):
+    """`cutrace bench --query instance-update --instances N`: Tracer::update_instances timed."""
+    if not updates:
+        return []
+    out = ["## Moving instances", "",
+           "`cutrace bench --query instance-update --instances N` (docs/instancing.md): every instance moved,",
+           "alternating between two placements, `Tracer::update_instances` timed (the top level rebuilt; on",
+           "CUDA with its upload); the last placement's primary hits validated against the CPU's scalar",
+           "instanced BVH.", "",
+           "| scene | instances | accel | device | card | median ms | min ms | validation | commit |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in updates:
+        out.append(f"| {r['scene']} | {r['instances']:,} | {r['accel']} | {r['device']} | {r['card']} | "
+                   f"{r['ms_median']:.3f} | {r['ms_min']:.3f} | {r['validation']} | {r.get('commit')} |")
+    return out + [""]
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--results", default="bench/results")
@@ -673,7 +690,8 @@ def main():
     ap.add_argument("--images", default=None, help="folder for the PNGs (default: images/ beside --out)")
     a = ap.parse_args()
     recs = load(a.results)
-    instanced = [r for r in recs if r.get("instances")]  # their own table: not the mesh's rates
+    updates = [r for r in recs if r.get("query") == "instance-update"]
+    instanced = [r for r in recs if r.get("instances") and r.get("query", "rays") == "rays"]  # their own table: not the mesh's rates
     recs = [r for r in recs if not r.get("instances")]
     images = a.images or os.path.join(os.path.dirname(a.out) or ".", "images")
     lines = ["# Benchmarks", "",
@@ -706,6 +724,7 @@ def main():
     lines += cpu_traversal_section(recs)
     lines += device_tables(recs)
     lines += instances_section(instanced, recs)
+    lines += instance_updates_section(updates)
     lines += distributed_section(a.results)
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     tmp = a.out + ".tmp"
