@@ -691,10 +691,16 @@ TEST(Instances, MultiHitQueriesEqualTheFlattenedScene) {
         for (size_t k = 0; k < lists[i].size(); ++k) {
           EXPECT_EQ(lists[i][k].prim, want_lists[i][k].prim) << what << " ray " << i << " hit " << k;
           EXPECT_NEAR(lists[i][k].t, want_lists[i][k].t, tol) << what << " ray " << i << " hit " << k;
-          if (k > 0) EXPECT_LE(lists[i][k - 1].t, lists[i][k].t) << what << " ray " << i;
+          if (k > 0) {
+            EXPECT_LE(lists[i][k - 1].t, lists[i][k].t) << what << " ray " << i;
+          }
         }
-        if (closest[i].valid()) EXPECT_NEAR(closest[i].t, want_closest[i].t, tol) << what << " ray " << i;
-        if (!lists[i].empty()) EXPECT_EQ(std::memcmp(&lists[i][0], &closest[i], sizeof(Hit)), 0) << what << " ray " << i;
+        if (closest[i].valid()) {
+          EXPECT_NEAR(closest[i].t, want_closest[i].t, tol) << what << " ray " << i;
+        }
+        if (!lists[i].empty()) {
+          EXPECT_EQ(std::memcmp(&lists[i][0], &closest[i], sizeof(Hit)), 0) << what << " ray " << i;
+        }
       }
       EXPECT_LE(differ, rays.size() / 200) << what;
     }
