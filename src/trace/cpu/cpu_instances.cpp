@@ -1,6 +1,7 @@
 // CPU backend of two-level scenes (accel/instances.h): the top-level BVH with the instance leaf
 // over every mesh's structure, one ray per iteration on all cores; bvh meshes in the wide layout
 // (accel/bvh_wide_cpu.h) unless the scalar traversal is asked for.
+#include <algorithm>
 #include <chrono>
 #include <type_traits>
 #include <vector>
@@ -118,6 +119,30 @@ class CpuInstancesBackend final : public Backend {
                                uint32_t(built_.records.size())};
   }
 
+  /// refine_instanced_hit_t over m hits of instances `instance`. The records it reads are cold
+  /// (the traversal read the wide layout's copy of the vertices): the instance records, then the
+  /// slots and then the primitive records are prefetched for the whole chunk first, so the misses
+  /// overlap instead of queueing one per hit (as the flat backend's refine_hits).
+  static void refine_chunk(const InstancesRefineView& v, const Ray* rays, Hit* hits, const uint32_t* instance, size_t m) {
+    auto record = [&](size_t i) -> const InstanceRecord* {
+      return hits[i].valid() && instance[i] < v.num_instances ? &v.records[v.record_of_id[instance[i]]] : nullptr;
+    };
+    for (size_t i = 0; i < m; ++i)
+      if (const InstanceRecord* r = record(i)) __builtin_prefetch(r);
+    for (size_t i = 0; i < m; ++i)
+      if (const InstanceRecord* r = record(i)) {
+        const RefineView& mesh = v.meshes[r->mesh];
+        if (mesh.slot_of_id && hits[i].prim < mesh.num_prims) __builtin_prefetch(mesh.slot_of_id + hits[i].prim);
+      }
+    for (size_t i = 0; i < m; ++i)
+      if (const InstanceRecord* r = record(i)) {
+        const RefineView& mesh = v.meshes[r->mesh];
+        if (hits[i].prim < mesh.num_prims)
+          __builtin_prefetch(mesh.prims + (mesh.slot_of_id ? mesh.slot_of_id[hits[i].prim] : hits[i].prim));
+      }
+    for (size_t i = 0; i < m; ++i) refine_instanced_hit_t(v, rays[i], instance[i], hits[i]);
+  }
+
   [[noreturn]] static void host_only() {
     throw Error("the CPU backend takes host arrays; the *_device queries need the CUDA backend");
   }
@@ -131,17 +156,25 @@ class CpuInstancesBackend final : public Backend {
     auto loop = [&](auto any_tag, auto stats_tag) {
       constexpr bool AnyHit = decltype(any_tag)::value, Stats = decltype(stats_tag)::value;
       parallel_for(c.n, kRayGrain, opt_.threads, [&](size_t b, size_t e) {
-        for (size_t i = b; i < e; ++i) {
-          const uint32_t mask = c.ray_masks ? c.ray_masks[i] : c.ray_mask;
-          InstanceHit h = trace_instanced_ray<Mesh, AnyHit, Stats>(v, c.rays[i], mask, Stats ? c.stats + i : nullptr);
-          if (AnyHit) {
-            c.occ[i] = h.hit.valid();
-          } else {
-            if (refine) refine_instanced_hit_t(rv, c.rays[i], h.instance, h.hit);
-            if (first_prim && h.hit.valid()) h.hit.prim += first_prim[h.instance];
-            c.hits[i] = h.hit;
-            if (c.instance_ids) c.instance_ids[i] = h.instance;
+        for (size_t s = b; s < e; s += kRayGrain) {  // chunks: traversal, then its hits finished together
+          const size_t t = std::min(e, s + kRayGrain);
+          uint32_t instance[kRayGrain];
+          for (size_t i = s; i < t; ++i) {
+            const uint32_t mask = c.ray_masks ? c.ray_masks[i] : c.ray_mask;
+            const InstanceHit h = trace_instanced_ray<Mesh, AnyHit, Stats>(v, c.rays[i], mask, Stats ? c.stats + i : nullptr);
+            if (AnyHit) {
+              c.occ[i] = h.hit.valid();
+            } else {
+              c.hits[i] = h.hit;
+              instance[i - s] = h.instance;
+              if (c.instance_ids) c.instance_ids[i] = h.instance;
+            }
           }
+          if (AnyHit) continue;
+          if (refine) refine_chunk(rv, c.rays + s, c.hits + s, instance, t - s);
+          if (first_prim)
+            for (size_t i = s; i < t; ++i)
+              if (c.hits[i].valid()) c.hits[i].prim += first_prim[instance[i - s]];
         }
       });
     };
