@@ -6,10 +6,38 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <new>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #include "cutrace/core/error.h"
 
 namespace cutrace {
+
+namespace {
+constexpr size_t kHugePage = size_t(2) << 20;
+}  // namespace
+
+void* wide_alloc(size_t bytes) {
+  if (bytes < kHugePage) {
+    void* p = std::aligned_alloc(64, (bytes + 63) / 64 * 64);
+    if (!p) throw std::bad_alloc();
+    return p;
+  }
+  const size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
+  void* p = std::aligned_alloc(kHugePage, rounded);
+  if (!p) throw std::bad_alloc();
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  madvise(p, rounded, MADV_HUGEPAGE);  // advice only: ignored where transparent huge pages are off
+#endif
+  return p;
+}
+
+void wide_free(void* p) noexcept { std::free(p); }
+
 namespace {
 
 struct Collapser {
@@ -91,8 +119,19 @@ WideBvhCpu build_wide_bvh_cpu(const BvhView& bin, const PackedPrim* prims) {
   WideBvhCpu out;
   if (bin.num_nodes == 0) return out;
   Collapser c{bin, prims, out};
-  out.nodes.reserve(bin.num_nodes / 4 + 1);
-  out.leaves.reserve(bin.num_nodes / 2 + 1);
+  // the arrays' exact lengths first (one allocation each, no copies while they grow): every binary
+  // leaf is one WideLeaf of ceil(count / 4) blocks (triangle leaves; a sphere's leaf has none), and
+  // wide nodes are at most the binary inner nodes
+  size_t leaves = 0, blocks = 0;
+  for (uint32_t i = 0; i < bin.num_nodes; ++i) {
+    const BvhNode& n = bin.nodes[i];
+    if (!n.is_leaf()) continue;
+    ++leaves;
+    blocks += (n.count() + kTriBlockWidth - 1) / kTriBlockWidth;
+  }
+  out.nodes.reserve(bin.num_nodes - leaves);
+  out.leaves.reserve(leaves);
+  out.blocks.reserve(blocks);
   if (bin.nodes[0].is_leaf()) {
     out.depth = 1;
     out.root = c.leaf(0);

@@ -33,7 +33,9 @@ class CpuBackend final : public Backend {
     built_.stats.build_ms += ms;
     built_.stats.details += std::string(built_.stats.details.empty() ? "" : "; ") + "CPU traversal: 8-wide " +
                             to_string(isa_) + " layout, " + std::to_string(wide_.nodes.size()) + " nodes, " +
-                            std::to_string(wide_.depth) + " levels, converted in " + std::to_string(ms) + " ms";
+                            std::to_string(wide_.depth) + " levels, " + std::to_string(wide_.blocks.size()) + " triangle blocks (" +
+                            std::to_string(wide_.lane_fill_percent()) + "% of lanes used), converted in " +
+                            std::to_string(ms) + " ms";
     use_wide_ = true;
   }
 
