@@ -10,6 +10,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <system_error>
 #include <thread>
 
@@ -19,7 +20,7 @@
 namespace cutrace {
 namespace {
 
-constexpr int kBins = 32;
+constexpr int kBins = 32;  // bins of a large node; a node of n primitives bins into bins_for(n)
 constexpr float kTraversalCost = 1.f, kIntersectCost = 1.f;
 constexpr uint32_t kParallelMinPrims = 16384;  // subtrees smaller than this stay on the current thread
 constexpr uint32_t kParallelBinPrims = 65536;  // nodes at least this large bin and bound on the pool
@@ -31,31 +32,66 @@ struct TempNode {
   uint32_t first = 0, count = 0; // primitive range (leaf, count > 0)
 };
 
-/// Bounds grown by a box or a point, as Aabb::extend but without its fminf/fmaxf library calls,
-/// which GCC does not inline on the host (they were most of the binning's time): `acc` is never
-/// NaN, and a NaN coordinate of the argument (an empty primitive's centroid) leaves it as it is,
-/// as fminf/fmaxf do; the result is the same bounds.
-inline float min_into(float acc, float x) { return x < acc ? x : acc; }
-inline float max_into(float acc, float x) { return x > acc ? x : acc; }
-inline void grow(Aabb& acc, const Vec3f& p) {
-  for (int a = 0; a < 3; ++a) {
-    acc.lo[a] = min_into(acc.lo[a], p[a]);
-    acc.hi[a] = max_into(acc.hi[a], p[a]);
-  }
+/// Four floats in one vector register (the compiler's vector extension: SSE on x86-64, NEON on
+/// ARM, scalar code elsewhere); the build's boxes and centroids use lanes 0..2.
+typedef float F4 __attribute__((vector_size(16)));
+
+/// A box as two vectors, so growing it is one minimum and one maximum instruction instead of six
+/// scalar ones (Wald, "On fast Construction of SAH-based Bounding Volume Hierarchies", RT 2007,
+/// bins with SSE the same way). Lane 3 is not part of the box.
+struct Box4 {
+  F4 lo = {INFINITY, INFINITY, INFINITY, INFINITY};
+  F4 hi = {-INFINITY, -INFINITY, -INFINITY, -INFINITY};
+};
+
+/// Bounds grown by a box or a point as Aabb::extend: `acc` is never NaN, and a NaN coordinate of the
+/// argument (an empty primitive's centroid) leaves it as it is, as fminf/fmaxf do (x86-64: the
+/// comparison form is exactly minps/maxps); the result is the same bounds.
+inline F4 min_into(F4 acc, F4 x) { return x < acc ? x : acc; }
+inline F4 max_into(F4 acc, F4 x) { return x > acc ? x : acc; }
+inline void grow(Box4& acc, F4 p) {
+  acc.lo = min_into(acc.lo, p);
+  acc.hi = max_into(acc.hi, p);
 }
-inline void grow(Aabb& acc, const Aabb& b) {
-  for (int a = 0; a < 3; ++a) {
-    acc.lo[a] = min_into(acc.lo[a], b.lo[a]);
-    acc.hi[a] = max_into(acc.hi[a], b.hi[a]);
-  }
+inline void grow(Box4& acc, const Box4& b) {
+  acc.lo = min_into(acc.lo, b.lo);
+  acc.hi = max_into(acc.hi, b.hi);
+}
+/// Aabb::area of the box (the same expression, so the same costs and trees as with Aabb).
+inline float area(const Box4& b) {
+  if (!(b.lo[0] <= b.hi[0] && b.lo[1] <= b.hi[1] && b.lo[2] <= b.hi[2])) return 0.f;
+  const F4 e = b.hi - b.lo;
+  return 2.f * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0]);
+}
+inline Aabb to_aabb(const Box4& b) {
+  Aabb a;
+  a.lo = Vec3f(b.lo[0], b.lo[1], b.lo[2]);
+  a.hi = Vec3f(b.hi[0], b.hi[1], b.hi[2]);
+  return a;
 }
 
-/// A primitive as the build reads it: box, centroid and input index side by side, partitioned in
-/// place, so every pass over a node's range reads memory in order (no indirection through order[]).
+/// A primitive as the build reads it, 32 bytes: its box, and its input index in the bits of lane 3
+/// of `box.lo` (a positive number below 2^27 reinterpreted: finite, never NaN, so the box
+/// arithmetic on that lane is harmless), partitioned in place, so every pass over a node's range
+/// reads memory in order (no indirection through order[]).
 struct PrimRef {
-  Aabb box;
-  Vec3f centroid;
-  uint32_t index;
+  Box4 box;
+  /// Aabb::center of the box (lanes 0..2).
+  F4 centroid() const { return (box.lo + box.hi) * 0.5f; }
+  uint32_t index() const {
+    uint32_t i;
+    const float f = box.lo[3];
+    std::memcpy(&i, &f, sizeof i);
+    return i;
+  }
+  static PrimRef of(const Aabb& b, uint32_t index) {
+    float f;
+    std::memcpy(&f, &index, sizeof f);
+    PrimRef r;
+    r.box.lo = F4{b.lo.x, b.lo.y, b.lo.z, f};
+    r.box.hi = F4{b.hi.x, b.hi.y, b.hi.z, 0.f};
+    return r;
+  }
 };
 
 struct Builder {
@@ -68,7 +104,7 @@ struct Builder {
 
   Builder(const std::vector<Aabb>& b, const BuildOptions& op) : opt(op) {
     refs.resize(b.size());
-    for (size_t i = 0; i < b.size(); ++i) refs[i] = PrimRef{b[i], b[i].center(), uint32_t(i)};
+    for (size_t i = 0; i < b.size(); ++i) refs[i] = PrimRef::of(b[i], uint32_t(i));
     nodes.resize(std::max<size_t>(1, 2 * b.size()));
     const unsigned hw = op.threads ? op.threads : std::max(1u, std::thread::hardware_concurrency());
     spare_threads = int(hw) - 1;
@@ -76,10 +112,16 @@ struct Builder {
 
   uint32_t alloc_pair() { return next_node.fetch_add(2); }
 
-  /// Bin of centroid coordinate `c`; a NaN centroid (an empty primitive box) goes to bin 0.
-  static int bin_of(float c, float lo, float scale) {
+  /// Bins for a node of n primitives: 4 + n/20, at most kBins, as Embree's binning (Wald et al.,
+  /// "Embree: A Kernel Framework for Efficient CPU Ray Tracing", SIGGRAPH 2014). Small nodes, the
+  /// great majority, then spend their time on their primitives rather than on clearing and sweeping
+  /// 32 bins per axis; their few centroids take few bins to separate.
+  static int bins_for(uint32_t n) { return int(std::min<uint32_t>(kBins, 4 + n / 20)); }
+
+  /// Bin (of nb) of centroid coordinate `c`; a NaN centroid (an empty primitive box) goes to bin 0.
+  static int bin_of(float c, float lo, float scale, int nb) {
     const float x = (c - lo) * scale;
-    return x > 0.f ? std::min(kBins - 1, int(std::min(x, float(kBins)))) : 0;
+    return x > 0.f ? std::min(nb - 1, int(std::min(x, float(nb)))) : 0;
   }
 
   struct Split {
@@ -87,24 +129,38 @@ struct Builder {
     float cost = INFINITY;  ///< area-weighted primitive count of the two sides
   };
 
-  /// Centroid bins of [begin, end) on the three axes at once (one pass over the primitives).
+  /// Centroid bins of [begin, end) on the three axes at once (one pass over the primitives); bins
+  /// [0, nb) are in use, set by clear().
   struct Bins {
-    Aabb box[3][kBins];
-    uint32_t count[3][kBins] = {};
+    int nb = 0;
+    Box4 box[3][kBins];
+    uint32_t count[3][kBins];
+    void clear(int bins) {
+      nb = bins;
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < nb; ++b) {
+          box[a][b] = Box4();
+          count[a][b] = 0;
+        }
+    }
     void merge(const Bins& o) {
       for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < kBins; ++b) {
+        for (int b = 0; b < nb; ++b) {
           grow(box[a][b], o.box[a][b]);
           count[a][b] += o.count[a][b];
         }
     }
   };
-  void bin_range(uint32_t begin, uint32_t end, const Aabb& cbox, const float* scale, Bins& out) const {
+  void bin_range(uint32_t begin, uint32_t end, const Aabb& cbox, const float* scale, int nb, Bins& out) const {
+    out.clear(nb);
+    bool on[3];
+    for (int axis = 0; axis < 3; ++axis) on[axis] = scale[axis] > 0.f;
     for (uint32_t i = begin; i < end; ++i) {
       const PrimRef& p = refs[i];
+      const F4 c = p.centroid();
       for (int axis = 0; axis < 3; ++axis) {
-        if (!(scale[axis] > 0.f)) continue;
-        const int b = bin_of(p.centroid[axis], cbox.lo[axis], scale[axis]);
+        if (!on[axis]) continue;
+        const int b = bin_of(c[axis], cbox.lo[axis], scale[axis], nb);
         grow(out.box[axis][b], p.box);
         ++out.count[axis][b];
       }
@@ -114,14 +170,11 @@ struct Builder {
   /// Runs fn(b, e, partial) over fixed chunks of [begin, end) on the pool when the range is large
   /// (inline otherwise, or inside another parallel job), then merges the partials in chunk order:
   /// min/max and counts do not depend on the order, so the tree does not depend on the threads.
+  /// The result goes to `out` (fn writes it directly for a small range: no copy of the partial).
   template <class Partial, class Fn>
-  Partial reduce_range(uint32_t begin, uint32_t end, Fn fn) const {
+  void reduce_range(uint32_t begin, uint32_t end, Partial& out, Fn fn) const {
     const uint32_t n = end - begin;
-    if (n < kParallelBinPrims) {
-      Partial whole;
-      fn(begin, end, whole);
-      return whole;
-    }
+    if (n < kParallelBinPrims) return fn(begin, end, out);
     const size_t chunks = (n + kBinChunk - 1) / kBinChunk;
     std::vector<Partial> parts(chunks);
     parallel_for(chunks, 1, opt.threads, [&](size_t c0, size_t c1) {
@@ -129,11 +182,11 @@ struct Builder {
         fn(begin + uint32_t(c * kBinChunk), begin + uint32_t(std::min<size_t>(n, (c + 1) * kBinChunk)), parts[c]);
     });
     for (size_t c = 1; c < chunks; ++c) parts[0].merge(parts[c]);
-    return parts[0];
+    out = parts[0];
   }
 
   struct Bounds {
-    Aabb box, cbox;
+    Box4 box, cbox;
     void merge(const Bounds& o) {
       grow(box, o.box);
       grow(cbox, o.cbox);
@@ -144,31 +197,32 @@ struct Builder {
   Split best_split(uint32_t begin, uint32_t end, const Aabb& cbox) const {
     Split best;
     const Vec3f ext = cbox.extent();
+    const int nb = bins_for(end - begin);
     float scale[3];
-    for (int axis = 0; axis < 3; ++axis) scale[axis] = ext[axis] > 0.f ? kBins / ext[axis] : 0.f;
-    const Bins bins = reduce_range<Bins>(
-        begin, end, [&](uint32_t b, uint32_t e, Bins& out) { bin_range(b, e, cbox, scale, out); });
+    for (int axis = 0; axis < 3; ++axis) scale[axis] = ext[axis] > 0.f ? nb / ext[axis] : 0.f;
+    Bins bins;
+    reduce_range(begin, end, bins, [&](uint32_t b, uint32_t e, Bins& out) { bin_range(b, e, cbox, scale, nb, out); });
     for (int axis = 0; axis < 3; ++axis) {
       if (!(ext[axis] > 0.f)) continue;
-      const Aabb* bin_box = bins.box[axis];
+      const Box4* bin_box = bins.box[axis];
       const uint32_t* bin_count = bins.count[axis];
       float right_area[kBins];
       uint32_t right_count[kBins];
-      Aabb acc;
+      Box4 acc;
       uint32_t cnt = 0;
-      for (int b = kBins - 1; b > 0; --b) {  // sweep from the right
+      for (int b = nb - 1; b > 0; --b) {  // sweep from the right
         grow(acc, bin_box[b]);
         cnt += bin_count[b];
-        right_area[b] = acc.area();
+        right_area[b] = area(acc);
         right_count[b] = cnt;
       }
-      acc = Aabb();
+      acc = Box4();
       cnt = 0;
-      for (int b = 0; b < kBins - 1; ++b) {  // and from the left
+      for (int b = 0; b < nb - 1; ++b) {  // and from the left
         grow(acc, bin_box[b]);
         cnt += bin_count[b];
         if (cnt == 0 || right_count[b + 1] == 0) continue;
-        const float cost = acc.area() * cnt + right_area[b + 1] * right_count[b + 1];
+        const float cost = area(acc) * cnt + right_area[b + 1] * right_count[b + 1];
         if (cost < best.cost) best = Split{axis, b, cost};
       }
     }
@@ -183,13 +237,14 @@ struct Builder {
   void build(uint32_t idx, uint32_t begin, uint32_t end, uint32_t depth) {
     uint32_t d = max_depth.load();
     while (depth > d && !max_depth.compare_exchange_weak(d, depth)) {}
-    const Bounds bounds = reduce_range<Bounds>(begin, end, [&](uint32_t b, uint32_t e, Bounds& out) {
+    Bounds bounds;
+    reduce_range(begin, end, bounds, [&](uint32_t b, uint32_t e, Bounds& out) {
       for (uint32_t i = b; i < e; ++i) {
         grow(out.box, refs[i].box);
-        grow(out.cbox, refs[i].centroid);
+        grow(out.cbox, refs[i].centroid());
       }
     });
-    const Aabb box = bounds.box, cbox = bounds.cbox;
+    const Aabb box = to_aabb(bounds.box), cbox = to_aabb(bounds.cbox);
     nodes[idx].box = box;
     const uint32_t n = end - begin;
     if (n == 1) return make_leaf(idx, begin, end);
@@ -205,9 +260,10 @@ struct Builder {
       const float split_cost = kTraversalCost + kIntersectCost * s.cost / (parent_area > 0.f ? parent_area : 1.f);
       if (s.axis >= 0 && n <= kBvhMaxLeafSize && split_cost >= kIntersectCost * n) return make_leaf(idx, begin, end);
       if (s.axis >= 0) {
-        const float scale = kBins / ext[s.axis];
+        const int nb = bins_for(n);
+        const float scale = nb / ext[s.axis];
         const auto it = std::partition(refs.begin() + begin, refs.begin() + end, [&](const PrimRef& p) {
-          return bin_of(p.centroid[s.axis], cbox.lo[s.axis], scale) <= s.bin;
+          return bin_of(p.centroid()[s.axis], cbox.lo[s.axis], scale, nb) <= s.bin;
         });
         mid = uint32_t(it - refs.begin());
       }
@@ -218,7 +274,7 @@ struct Builder {
       const int axis = max_abs_axis(ext);
       mid = begin + n / 2;
       std::nth_element(refs.begin() + begin, refs.begin() + mid, refs.begin() + end,
-                       [&](const PrimRef& a, const PrimRef& b) { return a.centroid[axis] < b.centroid[axis]; });
+                       [&](const PrimRef& a, const PrimRef& b) { return a.centroid()[axis] < b.centroid()[axis]; });
     }
     const uint32_t l = alloc_pair();
     nodes[idx].left = l;
@@ -296,7 +352,7 @@ BvhBuildResult build_bvh(const std::vector<Aabb>& boxes, const BuildOptions& opt
   if (boxes.empty()) return r;
   Builder b(boxes, opt);
   b.build(0, 0, uint32_t(boxes.size()), 1);
-  for (size_t i = 0; i < boxes.size(); ++i) r.order[i] = b.refs[i].index;
+  for (size_t i = 0; i < boxes.size(); ++i) r.order[i] = b.refs[i].index();
   const uint32_t used = b.next_node.load();
   r.nodes.resize(used);
   const double root_area = b.nodes[0].box.area();

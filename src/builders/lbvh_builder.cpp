@@ -175,7 +175,7 @@ BvhBuildResult build_binary_bvh(const std::vector<Aabb>& boxes, const BuildOptio
 
 std::string bvh_build_details(const BvhBuildResult& r, const BuildOptions& opt) {
   const std::string leaves = "leaf size " + std::to_string(opt.bvh_leaf_size) + "..15, 32-byte nodes";
-  if (opt.bvh_builder == BvhBuilder::Sah) return "binned SAH (32 bins), " + leaves;
+  if (opt.bvh_builder == BvhBuilder::Sah) return "binned SAH (4..32 bins), " + leaves;
   const std::string morton = std::to_string(3 * lbvh_morton_bits(r.order.size(), opt)) + "-bit Morton codes";
   std::string s = opt.bvh_builder == BvhBuilder::Lbvh ? "LBVH (Karras radix tree, " + morton + ")"
                                                       : "PLOC (radius " + std::to_string(kPlocRadius) + ", " +

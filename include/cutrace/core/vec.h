@@ -44,8 +44,25 @@ CT_HDI Vec3f cross(Vec3f a, Vec3f b) {
 }
 CT_HDI float length(Vec3f a) { return sqrtf(dot(a, a)); }
 CT_HDI Vec3f normalize(Vec3f a) { return a * (1.f / length(a)); }
-CT_HDI Vec3f vmin(Vec3f a, Vec3f b) { return {fminf(a.x, b.x), fminf(a.y, b.y), fminf(a.z, b.z)}; }
-CT_HDI Vec3f vmax(Vec3f a, Vec3f b) { return {fmaxf(a.x, b.x), fmaxf(a.y, b.y), fmaxf(a.z, b.z)}; }
+/// fminf(a, b): the other operand where one is NaN. fminf itself on the GPU (one instruction); on
+/// the host, where GCC leaves fminf a libm call, the same rule as comparisons it inlines.
+CT_HDI float min_nan(float a, float b) {
+#if CT_DEVICE_CODE
+  return fminf(a, b);
+#else
+  return a < b || b != b ? a : b;
+#endif
+}
+/// fmaxf(a, b), as min_nan.
+CT_HDI float max_nan(float a, float b) {
+#if CT_DEVICE_CODE
+  return fmaxf(a, b);
+#else
+  return a > b || b != b ? a : b;
+#endif
+}
+CT_HDI Vec3f vmin(Vec3f a, Vec3f b) { return {min_nan(a.x, b.x), min_nan(a.y, b.y), min_nan(a.z, b.z)}; }
+CT_HDI Vec3f vmax(Vec3f a, Vec3f b) { return {max_nan(a.x, b.x), max_nan(a.y, b.y), max_nan(a.z, b.z)}; }
 CT_HDI Vec3f vabs(Vec3f a) { return {fabsf(a.x), fabsf(a.y), fabsf(a.z)}; }
 CT_HDI float max_component(Vec3f a) { return fmaxf(a.x, fmaxf(a.y, a.z)); }
 CT_HDI float min_component(Vec3f a) { return fminf(a.x, fminf(a.y, a.z)); }

@@ -95,8 +95,13 @@ CT_WIDE_INLINE unsigned hit_block(const TriBlock& b, const RayLanes& r, float tm
   const F4 zero = splat4(0.f);
   const I4 ids = *reinterpret_cast<const I4*>(b.id);
   const unsigned valid = lanes4(ids != I4{-1, -1, -1, -1});
+  *valid_out = valid;
   const I4 on_edge = (e0 == zero) | (e1 == zero) | (e2 == zero);
   const I4 outside = ((e0 < zero) | (e1 < zero) | (e2 < zero)) & ((e0 > zero) | (e1 > zero) | (e2 > zero));
+  if (!(lanes4(~outside | on_edge) & valid)) {  // every triangle missed by its edge signs alone (most
+    *exact = 0;                                 // blocks): no determinant, distance or division
+    return 0;
+  }
   const F4 det = e0 + e1 + e2;
   const F4 tz = e0 * (r.sz * az) + e1 * (r.sz * bz) + e2 * (r.sz * cz);
   const F4 inv = splat4(1.f) / det;
@@ -106,7 +111,6 @@ CT_WIDE_INLINE unsigned hit_block(const TriBlock& b, const RayLanes& r, float tm
   *u_out = e1 * inv;
   *v_out = e2 * inv;
   *exact = lanes4(on_edge) & valid;
-  *valid_out = valid;
   return lanes4(ok) & valid;
 }
 
