@@ -8,6 +8,8 @@
 // packets of coherent rays alike. The layout holds every primitive exactly once.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <vector>
@@ -226,6 +228,42 @@ TEST(WideBvhLayout, EveryPrimitiveOnceAndBoxesAsTheBinaryTree) {
                         Vec3f(w.nodes[0].hi[0][k], w.nodes[0].hi[1][k], w.nodes[0].hi[2][k])});
   EXPECT_EQ(cover.lo.x, bin.nodes[0].lo.x);
   EXPECT_EQ(cover.hi.z, bin.nodes[0].hi.z);
+}
+
+TEST(WideBvhLayout, ArraysOnHugePageBoundariesAndLaneFill) {
+  // wide_alloc: 2 MiB arrays and larger start on a 2 MiB boundary (a huge page), smaller ones on a line
+  for (size_t bytes : {size_t(100), size_t(2) << 20, (size_t(5) << 20) + 17}) {
+    void* p = wide_alloc(bytes);
+    ASSERT_NE(p, nullptr);
+    EXPECT_EQ(reinterpret_cast<uintptr_t>(p) % (bytes >= (size_t(2) << 20) ? size_t(2) << 20 : 64), 0u) << bytes;
+    std::memset(p, 0xab, bytes);  // all of it is usable
+    wide_free(p);
+  }
+  const Scene s = load_scene(test::scene_path("bunny.ply"));
+  const BuiltAccel built = build_accel(AccelKind::Bvh, s.packed_primitives());
+  const WideBvhCpu w = build_wide_bvh_cpu(built.view_as<BvhView>(built.blob.data()), built.prims.data());
+  EXPECT_EQ(w.blocks.capacity(), w.blocks.size()) << "reserved exactly";
+  EXPECT_EQ(w.leaves.capacity(), w.leaves.size()) << "reserved exactly";
+  const int fill = w.lane_fill_percent();
+  EXPECT_EQ(fill, int(100.0 * double(built.prims.size()) / double(w.blocks.size() * kTriBlockWidth) + 0.5));
+  EXPECT_GT(fill, 25);
+  EXPECT_LE(fill, 100);
+}
+
+TEST(HostMinMax, KeepFminfsNanRule) {
+  const float nan = std::nanf("");
+  for (float x : {-1.f, 0.f, 2.5f, INFINITY, -INFINITY}) {
+    EXPECT_EQ(min_nan(nan, x), x);
+    EXPECT_EQ(min_nan(x, nan), x);
+    EXPECT_EQ(max_nan(nan, x), x);
+    EXPECT_EQ(max_nan(x, nan), x);
+    for (float y : {-3.f, 0.f, 7.f}) {
+      EXPECT_EQ(min_nan(x, y), std::fmin(x, y));
+      EXPECT_EQ(max_nan(x, y), std::fmax(x, y));
+    }
+  }
+  EXPECT_TRUE(std::isnan(min_nan(nan, nan)));
+  EXPECT_TRUE(std::isnan(max_nan(nan, nan)));
 }
 
 TEST(WideBvhLayout, SingleLeafAndEmptyScenes) {
