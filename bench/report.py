@@ -283,10 +283,14 @@ def cpu_time_section(recs):
              "default wide traversal of bvh; Embree: `embree_peer` on the very rays cutrace saved (`--save-rays`),",
              "its fastest configuration by CPU time (query API, build quality), same thread count. Build: cutrace's",
              "SAH build plus the wide conversion, and Embree's fastest build among its configurations.",
-             "Where cutrace falls short: a `perf record -e cpu-clock` profile of the Dragon's shadow rays on the",
-             "2-core machine puts most of the traversal's samples on the first loads of a node and of a leaf's",
-             "triangle block (memory latency), not on the box or triangle arithmetic; Embree's lead is largest",
-             "with its packet and stream queries on incoherent rays.", ""]
+             "Where cutrace falls short: `perf record -e cpu-clock` profiles of the Dragon's rays on the 2-core",
+             "machine put most of the traversal's samples on the first load of a leaf's triangle block (15-19%",
+             "of the samples on one instruction) and of a node (6-9%), i.e. memory latency, and on the",
+             "prefetches of the hit children, not on the box or triangle arithmetic (the machine has no",
+             "hardware counters to split it further); nodes and triangle lanes per ray are in the table.",
+             "The machine is shared: by CPU time too, rates vary by up to 2× between runs of the same",
+             "binary, so pairs are run back to back and several sessions recorded (the table shows the newest",
+             "cutrace record and the fastest Embree record on the same rays).", ""]
     if not rows:
         return lines + ["No records with CPU times yet.", ""]
     return lines + [table(rows, ["scene", "rays", "image", "CPU", "threads", "cutrace Mrays/s (CPU time)",
