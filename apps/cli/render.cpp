@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <memory>
 
+#include <nlohmann/json.hpp>
+
 #include "cli_util.h"
 #include "commands.h"
 #include "cutrace/accel/structures.h"
@@ -19,6 +21,10 @@
 #include "cutrace/render/whitted.h"
 #include "cutrace/scene/loaders.h"
 
+#ifndef CUTRACE_GIT_COMMIT
+#define CUTRACE_GIT_COMMIT "unknown"
+#endif
+
 namespace cutrace {
 namespace {
 
@@ -26,7 +32,8 @@ namespace {
 struct RenderCommand {
   std::string scene, out, device = "auto", camera, up, view, tri = "watertight", accel = "bvh", builder = "sah";
   std::string structure, frames, shard;  ///< --structure FILE, --frames CAMERAS.json, --shard I/N | auto[/N]
-  std::string integrator = "whitted", env, aov;
+  std::string integrator = "whitted", pipeline = "megakernel", env, aov;
+  std::string record;  ///< --record FILE.jsonl: append a benchmark record of the render
   uint32_t width = 640, height = 480, spp = 0, seed = 0;
   int depth = 5;
   float fov = 0.f, grid_lambda = BuildOptions{}.grid_density, aperture = 0.f, focus_distance = 0.f;
@@ -121,6 +128,40 @@ int render_frames(const RenderCommand& c, const Scene& scene, RenderOptions opt,
   return 0;
 }
 
+/// --record: appends one JSON line describing the render and its rates (samples/s, rays/s: every
+/// extension, shadow and alpha re-trace ray counted, over the render time — kernel time on the GPU)
+/// to the file, rewriting it atomically.
+void append_render_record(const RenderCommand& c, const RenderOptions& opt, const Scene& scene, const RenderStats& st,
+                          double samples_per_s) {
+  nlohmann::json rec;
+  rec["record"] = "render";
+  rec["scene"] = std::filesystem::path(c.scene).filename().string();
+  rec["tris"] = scene.num_triangles();
+  rec["device"] = to_string(opt.trace.device);
+  rec["card"] = opt.trace.device == DeviceKind::Cuda ? cuda_device_description() : cpu_description(opt.trace.threads);
+  rec["accel"] = to_string(opt.structure ? opt.structure->kind : opt.trace.accel);
+  rec["builder"] = c.builder;
+  rec["integrator"] = to_string(opt.integrator);
+  rec["pipeline"] = to_string(opt.pipeline);
+  rec["width"] = c.width;
+  rec["height"] = c.height;
+  rec["spp"] = st.spp;
+  rec["max_depth"] = c.depth;
+  rec["seed"] = c.seed;
+  rec["rays"] = st.rays;
+  rec["build_ms"] = st.build_ms;
+  rec["setup_ms"] = st.setup_ms;
+  rec["render_ms"] = st.render_ms;
+  rec["samples_per_s"] = samples_per_s;
+  rec["mrays_per_s"] = st.render_ms > 0 ? st.rays / (st.render_ms * 1e3) : 0.0;
+  rec["commit"] = CUTRACE_GIT_COMMIT;
+  rec["date"] = utc_now();
+  std::string lines = std::filesystem::exists(c.record) ? read_file_string(c.record) : std::string();
+  if (!lines.empty() && lines.back() != '\n') lines += '\n';
+  lines += rec.dump() + "\n";
+  write_file_atomic(c.record, lines.data(), lines.size());
+}
+
 int run_render(const RenderCommand& c) {
   if (!is_supported_image_path(c.out)) throw Error("output '" + c.out + "': unknown image format (use .png or .exr)");
   const bool frames = !c.frames.empty();
@@ -143,6 +184,7 @@ int run_render(const RenderCommand& c) {
   opt.height = c.height;
   opt.max_depth = c.depth;
   opt.integrator = parse_integrator(c.integrator);
+  opt.pipeline = parse_pipeline(c.pipeline);
   opt.spp = c.spp;
   opt.time_limit_s = c.time_limit;
   opt.seed = c.seed;
@@ -211,7 +253,9 @@ int run_render(const RenderCommand& c) {
     if (v.size() == 4 && v[3] < 0.f) throw Error("--light: intensity " + l.substr(l.rfind(',') + 1) + " is negative");
     opt.lights.push_back({Vec3f(v[0], v[1], v[2]), Vec3f(v.size() == 4 ? v[3] : default_light_intensity(scene))});
   }
+  if (frames && !c.record.empty()) throw Error("--record is not available with --frames (one record per single render)");
   if (frames) return render_frames(c, scene, opt, cams, shard, load_ms);
+  if (!c.record.empty()) check_output_path(c.record);
   ProgressBar bar;
   bar.total_samples = double(c.width) * c.height * (opt.spp ? opt.spp : (opt.integrator == Integrator::Path ? 64 : 1));
   bar.time_limit_s = opt.time_limit_s;
@@ -230,6 +274,8 @@ int run_render(const RenderCommand& c) {
     }
   }
   const double write_ms = ms_since(t_write);
+  const double samples_per_s = st.render_ms > 0 ? double(c.width) * c.height * st.spp / (st.render_ms * 1e-3) : 0.0;
+  if (!c.record.empty()) append_render_record(c, opt, scene, st, samples_per_s);
   if (!c.quiet) {
     const double mrays = st.render_ms > 0 ? st.rays / (st.render_ms * 1e3) : 0.0;
     std::fprintf(stderr,
@@ -242,7 +288,7 @@ int run_render(const RenderCommand& c) {
                  to_string(opt.structure ? opt.structure->kind : opt.trace.accel), to_string(opt.trace.triangle), to_string(opt.integrator), c.width, c.height,
                  st.spp, c.depth, st.num_lights, load_ms, st.build_ms, st.setup_ms, st.render_ms, write_ms,
                  static_cast<unsigned long long>(st.rays), mrays,
-                 st.render_ms > 0 ? double(c.width) * c.height * st.spp / (st.render_ms * 1e-3) : 0.0, c.out.c_str());
+                 samples_per_s, c.out.c_str());
   }
   return 0;
 }
@@ -258,6 +304,10 @@ Command add_render_command(CLI::App& app) {
   cmd->add_option("--height", c->height, "Image height in pixels")->capture_default_str()->check(image_side_range());
   cmd->add_option("--device", c->device, "cpu, cuda, cuda:N, or auto (cuda:0 when a GPU is usable)")->capture_default_str();
   cmd->add_option("--integrator", c->integrator, "whitted (point lights, mirrors, glass) or path (path tracing: NEE + MIS)")
+      ->capture_default_str();
+  cmd->add_option("--pipeline", c->pipeline,
+                  "path: megakernel (one thread per pixel, all bounces) or wavefront (stages over ray queues; the "
+                  "same image)")
       ->capture_default_str();
   cmd->add_option("--max-depth", c->depth, "whitted: reflection/refraction depth (0..16); path: bounces (0..1024)")
       ->capture_default_str()->check(number_in(0, kMaxPathDepth));
@@ -287,6 +337,8 @@ Command add_render_command(CLI::App& app) {
   cmd->add_option("--shard", c->shard,
                   "With --frames: render frames I, I+N, I+2N, ... (I/N), or take I and N from SLURM_ARRAY_TASK_ID/"
                   "_COUNT or JOB_COMPLETION_INDEX (auto, auto/N)");
+  cmd->add_option("--record", c->record,
+                  "Append a benchmark record (JSON line: device, card, pipeline, samples/s, rays/s, commit) to this file");
   cmd->add_flag("-q,--quiet", c->quiet, "No progress bar or summary");
   return {cmd, [c] { return run_render(*c); }};
 }

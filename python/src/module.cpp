@@ -589,7 +589,8 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
                         std::optional<float> fov, std::optional<std::vector<std::vector<float>>> lights,
                         const std::string& triangle, unsigned nthreads, const PyStructure* structure,
                         const std::string& integrator, uint32_t spp, double time_limit, uint32_t seed, float aperture,
-                        float focus_distance, std::optional<nb::handle> env, float env_intensity) {
+                        float focus_distance, std::optional<nb::handle> env, float env_intensity,
+                        const std::string& pipeline) {
   if (width == 0 || height == 0) throw nb::value_error("width and height must be at least 1");
   if (fov && !(std::isfinite(*fov) && *fov > 0.f && *fov < 180.f))
     throw nb::value_error("fov must be in (0, 180) degrees");
@@ -606,6 +607,7 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
   opt.height = height;
   opt.max_depth = max_depth;
   opt.integrator = parse_or_value_error([&] { return parse_integrator(integrator); });
+  opt.pipeline = parse_or_value_error([&] { return parse_pipeline(pipeline); });
   opt.spp = spp;
   opt.time_limit_s = time_limit;
   opt.seed = seed;
@@ -929,11 +931,13 @@ void register_module(nb::module_& m) {
         "fov"_a = nb::none(), "lights"_a = nb::none(), "triangle"_a = "watertight", "nthreads"_a = 0,
         "structure"_a = nb::none(), "integrator"_a = "whitted", "spp"_a = 0, "time"_a = 0.0, "seed"_a = 0,
         "aperture"_a = 0.f, "focus_distance"_a = 0.f, "env"_a = nb::none(), "env_intensity"_a = 1.f,
+        "pipeline"_a = "megakernel",
         "Renders a Scene (or a file path) as `cutrace render` does: a linear-RGB float32 NumPy array (height, "
         "width, 3). integrator 'whitted' or 'path' (path tracing with next-event estimation and MIS); spp samples "
         "per pixel (0: 1 for whitted, 64 for path); time: stop starting passes after this many seconds (0: none); "
         "seed: the sampler's seed; aperture, focus_distance: thin-lens depth of field; env: an equirectangular "
-        ".hdr/.exr environment map (path) scaled by env_intensity. The camera is the scene's (or one framing it), "
+        ".hdr/.exr environment map (path) scaled by env_intensity; pipeline: 'megakernel' or 'wavefront' (path "
+        "tracer stages over ray queues; the same image). The camera is the scene's (or one framing it), "
         "with eye, target, up, fov (vertical, degrees) overriding; lights [(x, y, z[, intensity]), ...] replace "
         "the scene's. device: cpu, cuda:N or auto. structure: a Structure over this scene's primitives, used "
         "instead of building `accel`. ValueError for bad options.");

@@ -7,8 +7,7 @@
 #if !CUTRACE_HAS_CUDA
 namespace cutrace {
 
-void render_cuda(const ShadingData&, const PixelParams&, const RenderOptions&, uint32_t, bool, std::vector<Vec3f>&,
-                 std::vector<Vec3f>&, std::vector<Vec3f>&, std::vector<float>&, std::vector<uint32_t>&, RenderStats&) {
+void render_cuda(const ShadingData&, Tracer&, const PixelParams&, const RenderOptions&, uint32_t, FilmData&, RenderStats&) {
   std::string reason;
   cuda_available(&reason);
   throw Error("CUDA device requested but none is usable: " + reason);

@@ -10,11 +10,10 @@
 
 namespace cutrace {
 
-/// Shading arrays in host memory; view() points into them.
+/// Shading arrays in host memory; view() points into them. The geometry is not among them: shading
+/// reads the Tracer's primitive records (TraceView::records).
 struct ShadingData {
-  std::vector<PackedTriangle> tris;  // for shading, in id order
-  BuiltAccel accel;                  // for tracing: the structure and its primitive records
-  std::vector<Sphere> spheres;
+  uint32_t num_tris = 0;
   std::vector<uint32_t> tri_material, sphere_material;
   std::vector<Vec3f> normals;        // per-corner shading normals, or empty
   std::vector<Vec2f> uvs;            // per-corner texture coordinates, or empty
@@ -33,13 +32,16 @@ struct ShadingData {
   std::vector<Vec3f> env_texels;       // environment map, or empty
   std::vector<float> env_marginal, env_conditional, env_rows;
   LightView light_template;            // scalars of the light view (pointers unset)
-  ShadingView view() const;
+  /// The shading view over the host arrays and the Tracer's records (host or device memory).
+  ShadingView view(const RefineView& records) const;
   /// The light view over the host arrays.
   LightView light_view() const;
 };
 
-/// The pixel parameters of a render with the host arrays (the CUDA path swaps in device pointers).
-PixelParams make_pixel_params(const ShadingData& data, const CameraFrame& frame, const RenderOptions& opt);
+/// The pixel parameters of a render with the host arrays and the Tracer's records (the CUDA path
+/// swaps in device pointers for the shading arrays).
+PixelParams make_pixel_params(const ShadingData& data, const RefineView& records, const CameraFrame& frame,
+                              const RenderOptions& opt);
 
 /// Passes of a progressive render: 1, 1, 2, 4, … samples per pixel, the last cut to `spp`.
 uint32_t next_pass_samples(uint32_t done, uint32_t spp);
@@ -47,8 +49,8 @@ uint32_t next_pass_samples(uint32_t done, uint32_t spp);
 /// Calls fn(AccelTag<Accel>{}, AlgoTag<A>{}) for the structure and triangle test a render uses:
 /// every test with brute force, the watertight test with the other structures.
 template <class Fn>
-void dispatch_render_tracer(const BuiltAccel& accel, TriangleAlgo algo, Fn&& fn) {
-  dispatch_accel(accel.kind, [&](auto accel_tag) {
+void dispatch_render_tracer(AccelKind kind, TriangleAlgo algo, Fn&& fn) {
+  dispatch_accel(kind, [&](auto accel_tag) {
     using Accel = typename decltype(accel_tag)::type;
     if constexpr (std::is_same<Accel, BruteForceAccel>::value)
       dispatch_triangle_algo(algo, [&](auto algo_tag) { fn(accel_tag, algo_tag); });
@@ -60,14 +62,22 @@ void dispatch_render_tracer(const BuiltAccel& accel, TriangleAlgo algo, Fn&& fn)
 /// Samples per pixel the options ask for (resolving 0 to the integrator's default).
 uint32_t resolved_spp(const RenderOptions& opt);
 
-/// Validates options, resolves camera and lights, gathers the arrays.
+/// Validates options, resolves camera and lights, gathers the shading arrays.
 ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera* cam_out);
 
+/// Per-pixel sums of a render in host memory; film() points into them.
+struct FilmData {
+  std::vector<Vec3f> sum, albedo, normal;  // AOV sums empty without AOVs
+  std::vector<float> depth;
+  std::vector<uint32_t> depth_hits;
+  std::vector<unsigned long long> rays;
+  FilmView film();
+};
+
 /// GPU path (render_cuda.cu): renders `spp` samples per pixel (fewer when the time limit stops it;
-/// stats.spp says how many) into the per-pixel sums (AOV sums when `aov`); throws cutrace::Error
-/// when CUDA is not usable.
-void render_cuda(const ShadingData& data, const PixelParams& params, const RenderOptions& opt, uint32_t spp, bool aov,
-                 std::vector<Vec3f>& sum, std::vector<Vec3f>& albedo, std::vector<Vec3f>& normal,
-                 std::vector<float>& depth, std::vector<uint32_t>& depth_hits, RenderStats& stats);
+/// stats.spp says how many) with opt.pipeline through `tracer` (a CUDA Tracer: its device copy of
+/// the structure) into the film's sums; throws cutrace::Error when CUDA is not usable.
+void render_cuda(const ShadingData& data, Tracer& tracer, const PixelParams& params, const RenderOptions& opt,
+                 uint32_t spp, FilmData& film, RenderStats& stats);
 
 }  // namespace cutrace

@@ -1,5 +1,6 @@
 // Renderer entry point and the CPU path: progressive passes of the shared per-sample function
-// (Whitted or path tracing) over all cores; the path tracer's lights and environment.
+// (Whitted or path tracing) over all cores — the megakernel loop, or the wavefront stages over host
+// queues — through the Tracer's structure; the path tracer's lights and environment.
 #include "cutrace/render/renderer.h"
 
 #include <algorithm>
@@ -9,10 +10,10 @@
 #include <thread>
 
 #include "cutrace/builders/structure_file.h"
-#include "builders/bvh_wide_cpu_builder.h"
 #include "cutrace/core/error.h"
 #include "cutrace/accel/dispatch.h"
 #include "render/render_setup.h"
+#include "render/wavefront_driver.h"
 #include "cutrace/core/parallel.h"
 #include "trace/cpu/wide_kernels.h"
 
@@ -42,71 +43,99 @@ struct WideHostTrace {
   bool occluded(const Ray& r) const { return wide_trace_ray(isa, view, rebase, true, r).valid(); }
 };
 
-/// Per-pixel accumulators of a progressive render.
-struct Accumulators {
-  std::vector<Vec3f> sum, albedo, normal;
-  std::vector<float> depth;
-  std::vector<uint32_t> depth_hits;
+/// The wavefront's host executor (render/wavefront_driver.h): stages as parallel loops over the
+/// worker pool, the Tracer's host queries.
+struct HostExec {
+  Tracer& tracer;
+  unsigned threads;
+  template <class T>
+  using Buffer = std::vector<T>;
+  template <class T>
+  std::vector<T> alloc(size_t n) {
+    return std::vector<T>(n);
+  }
+  template <class T>
+  static T* ptr(std::vector<T>& b) {
+    return b.data();
+  }
+  template <class Stage>
+  void run(uint32_t n, const Stage& stage) {
+    parallel_for(n, 256, threads, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) stage(uint32_t(i));
+    });
+  }
+  void closest(const Ray* rays, uint32_t n, Hit* hits) { tracer.closest_hit(rays, n, hits); }
+  void any(const Ray* rays, uint32_t n, uint8_t* occluded) { tracer.any_hit(rays, n, occluded); }
+  uint32_t read(const uint32_t* counter) { return *counter; }
+  void write(uint32_t* counter, uint32_t v) { *counter = v; }
 };
 
-template <class Trace>
-void accumulate_pixel(const PixelParams& P, const Trace& tr, uint32_t x, uint32_t y, uint32_t s0, uint32_t s1, bool aov,
-                      Accumulators& acc, uint32_t* count) {
-  const size_t idx = size_t(y) * P.frame.width + x;
-  for (uint32_t k = s0; k < s1; ++k) {
-    PathAov a;
-    acc.sum[idx] += pixel_sample(P, tr, x, y, k, count, aov ? &a : nullptr);
-    if (aov) {
-      acc.albedo[idx] += a.albedo;
-      acc.normal[idx] += a.normal;
-      if (isfinite(a.depth)) {
-        acc.depth[idx] += a.depth;
-        ++acc.depth_hits[idx];
-      }
-    }
-  }
-}
+/// Paths per wave on the CPU: enough to keep every core busy in each stage, few enough to stay in
+/// a few tens of MB.
+constexpr uint32_t kHostWavePaths = 1u << 16;
 
-void render_cpu(const ShadingData& data, const PixelParams& P, const RenderOptions& opt, uint32_t spp, bool aov,
-                Accumulators& acc, RenderStats& stats) {
+void render_cpu(Tracer& tracer, const PixelParams& P, const RenderOptions& opt, uint32_t spp, FilmData& film_data,
+                RenderStats& stats) {
+  const FilmView film = film_data.film();
   const uint32_t width = P.frame.width, height = P.frame.height;
-  std::atomic<uint64_t> rays{0};
+  const uint32_t npix = width * height;
   const auto caller = std::this_thread::get_id();
   const auto t0 = Clock::now();
   uint32_t done = 0;
-  auto render_passes = [&](const auto& tracer) {
+  const auto passes = [&](const auto& pass) {
     while (done < spp) {
       const uint32_t n = next_pass_samples(done, spp);
-      std::atomic<uint32_t> rows_done{0};
-      parallel_for(height, 1, opt.trace.threads, [&](size_t y0, size_t y1) {
-        for (size_t y = y0; y < y1; ++y) {
-          uint32_t count = 0;
-          for (uint32_t x = 0; x < width; ++x) accumulate_pixel(P, tracer, x, uint32_t(y), done, done + n, aov, acc, &count);
-          rays += count;
-          const uint32_t r = ++rows_done;
-          if (opt.progress && std::this_thread::get_id() == caller)
-            opt.progress((double(done) + double(n) * r / height) / spp);
-        }
-      });
+      pass(n);
       done += n;
       if (opt.time_limit_s > 0.0 && ms_since(t0) >= opt.time_limit_s * 1e3) break;
     }
   };
-  if (data.accel.kind == AccelKind::Bvh && opt.trace.cpu_traversal != CpuTraversal::Scalar) {
-    // the CPU backend's default for bvh: the 8-wide SIMD layout (accel/bvh_wide_cpu.h)
-    const CpuIsa isa = resolve_cpu_isa(opt.trace.cpu_traversal);
-    const WideBvhCpu wide = build_wide_bvh_cpu(data.accel.view_as<BvhView>(data.accel.blob.data()), data.accel.prims.data());
-    render_passes(WideHostTrace{isa, wide.view(data.accel.prims.data()), data.accel.rebase});
-  } else {
-    dispatch_render_tracer(data.accel, opt.trace.triangle, [&](auto accel_tag, auto algo_tag) {
-      using Accel = typename decltype(accel_tag)::type;
-      render_passes(HostTrace<Accel, decltype(algo_tag)::value>{
-          data.accel.view_as<typename Accel::View>(data.accel.blob.data()), data.accel.prims.data(), data.accel.rebase});
+  if (opt.pipeline == RenderPipeline::Wavefront) {
+    HostExec ex{tracer, opt.trace.threads};
+    WavefrontTracer<HostExec> wf(ex, P, film.albedo != nullptr, std::min(npix, kHostWavePaths));
+    passes([&](uint32_t n) {
+      for (uint32_t k = done; k < done + n; ++k)
+        for (uint32_t p0 = 0; p0 < npix; p0 += kHostWavePaths) {
+          wf.run_wave(p0, std::min(kHostWavePaths, npix - p0), k, film);
+          if (opt.progress) opt.progress((double(k - done) * npix + p0 + std::min(kHostWavePaths, npix - p0)) / npix / spp + double(done) / spp);
+        }
     });
+  } else {
+    const auto megakernel = [&](const auto& tr) {
+      passes([&](uint32_t n) {
+        std::atomic<uint32_t> rows_done{0};
+        parallel_for(height, 1, opt.trace.threads, [&](size_t y0, size_t y1) {
+          for (size_t y = y0; y < y1; ++y) {
+            for (uint32_t x = 0; x < width; ++x)
+              for (uint32_t k = done; k < done + n; ++k) {
+                PathAov a;
+                uint32_t count = 0;
+                const Vec3f l = pixel_sample(P, tr, x, uint32_t(y), k, &count, film.albedo ? &a : nullptr);
+                film_add(film, size_t(y) * width + x, l, a, count);
+              }
+            const uint32_t r = ++rows_done;
+            if (opt.progress && std::this_thread::get_id() == caller)
+              opt.progress((double(done) + double(n) * r / height) / spp);
+          }
+        });
+      });
+    };
+    const TraceView tv = tracer.trace_view();
+    if (tv.wide) {
+      // the CPU backend's default for bvh: the 8-wide SIMD layout (accel/bvh_wide_cpu.h)
+      megakernel(WideHostTrace{tv.wide_isa, tv.wide_view, tv.built->rebase});
+    } else {
+      dispatch_render_tracer(tv.kind, opt.trace.triangle, [&](auto accel_tag, auto algo_tag) {
+        using Accel = typename decltype(accel_tag)::type;
+        megakernel(HostTrace<Accel, decltype(algo_tag)::value>{tv.built->view_as<typename Accel::View>(tv.blob),
+                                                               tv.records.prims, tv.built->rebase});
+      });
+    }
   }
   stats.render_ms = ms_since(t0);
-  stats.rays = rays.load();
   stats.spp = done;
+  stats.rays = 0;
+  for (unsigned long long r : film_data.rays) stats.rays += r;
 }
 
 /// Mean of a colour texture's texels, decoded from sRGB.
@@ -234,13 +263,14 @@ void build_environment(const std::string& path, float intensity, ShadingData& d)
 void build_path_lights(const Scene& scene, const RenderOptions& opt, const Camera& cam, ShadingData& d) {
   std::vector<float> weights;
   const uint32_t nt = scene.num_triangles();
+  const std::vector<PackedTriangle> tris = scene.packed_triangles();
   // an emissive map scales the emission (textured_emission, per light sample): in the light's power
   // its mean texel (decoded) stands for it; a black map leaves no light
   std::vector<float> power_scale(scene.materials.size(), 1.f);
   for (size_t m = 0; m < scene.materials.size(); ++m) {
     const Material& mat = scene.materials[m];
     if (mat.emissive_map.used() && max_component(mat.emission) > 0.f)
-      power_scale[m] = luminance(mat.emission * mean_texel(d.view().textures, mat.emissive_map.texture)) /
+      power_scale[m] = luminance(mat.emission * mean_texel(d.view(RefineView{}).textures, mat.emissive_map.texture)) /
                        std::max(luminance(mat.emission), 1e-30f);
   }
   std::vector<float> light_scale;  // per render light: power_scale of its material (1 for other lights)
@@ -248,7 +278,7 @@ void build_path_lights(const Scene& scene, const RenderOptions& opt, const Camer
     const Vec3f e = scene.materials[scene.tri_material[t]].emission;
     const float scale = power_scale[scene.tri_material[t]];
     if (!(max_component(e) > 0.f) || !(scale > 0.f)) continue;
-    const PackedTriangle& tri = d.tris[t];
+    const PackedTriangle& tri = tris[t];
     RenderLight l;
     l.kind = LightKind::Triangle;
     l.prim = t;
@@ -325,11 +355,11 @@ void build_path_lights(const Scene& scene, const RenderOptions& opt, const Camer
 
 }  // namespace
 
-ShadingView ShadingData::view() const {
+ShadingView ShadingData::view(const RefineView& records) const {
   ShadingView v;
-  v.tris = tris.data();
-  v.num_tris = static_cast<uint32_t>(tris.size());
-  v.spheres = spheres.data();
+  v.prims = records.prims;
+  v.slot_of_id = records.slot_of_id;
+  v.num_tris = num_tris;
   v.tri_material = tri_material.data();
   v.normals = normals.empty() ? nullptr : normals.data();
   v.uvs = uvs.empty() ? nullptr : uvs.data();
@@ -362,9 +392,23 @@ LightView ShadingData::light_view() const {
   return L;
 }
 
-PixelParams make_pixel_params(const ShadingData& data, const CameraFrame& frame, const RenderOptions& opt) {
+FilmView FilmData::film() {
+  FilmView f;
+  f.sum = sum.data();
+  f.rays = rays.data();
+  if (!albedo.empty()) {
+    f.albedo = albedo.data();
+    f.normal = normal.data();
+    f.depth = depth.data();
+    f.depth_hits = depth_hits.data();
+  }
+  return f;
+}
+
+PixelParams make_pixel_params(const ShadingData& data, const RefineView& records, const CameraFrame& frame,
+                              const RenderOptions& opt) {
   PixelParams P;
-  P.shade = data.view();
+  P.shade = data.view(records);
   P.lights = data.light_view();
   P.frame = frame;
   P.integrator = opt.integrator;
@@ -383,6 +427,14 @@ uint32_t resolved_spp(const RenderOptions& opt) {
   if (opt.spp > 0) return opt.spp;
   return opt.integrator == Integrator::Path ? 64u : 1u;
 }
+
+RenderPipeline parse_pipeline(const std::string& s) {
+  if (s == "megakernel") return RenderPipeline::Megakernel;
+  if (s == "wavefront") return RenderPipeline::Wavefront;
+  throw Error("unknown pipeline '" + s + "' (choices: megakernel, wavefront)");
+}
+
+const char* to_string(RenderPipeline p) { return p == RenderPipeline::Wavefront ? "wavefront" : "megakernel"; }
 
 Integrator parse_integrator(const std::string& s) {
   if (s == "whitted") return Integrator::Whitted;
@@ -409,6 +461,8 @@ void check_render_options(const RenderOptions& opt) {
     throw Error("environment maps and spot lights need the path integrator (--integrator path)");
   if (opt.integrator == Integrator::Whitted && (opt.aov_albedo || opt.aov_normal || opt.aov_depth))
     throw Error("AOVs (albedo, normal, depth) need the path integrator (--integrator path)");
+  if (opt.integrator == Integrator::Whitted && opt.pipeline == RenderPipeline::Wavefront)
+    throw Error("the wavefront pipeline runs the path integrator only (--integrator path, or --pipeline megakernel)");
 }
 
 ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera* cam_out) {
@@ -421,19 +475,12 @@ ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera
     throw Error("camera is degenerate (eye = target, up parallel to the view, or vfov outside (0, 180))");
   *cam_out = cam;
   ShadingData d;
-  d.tris = scene.packed_triangles();
+  d.num_tris = scene.num_triangles();
   const AccelKind kind = opt.structure ? opt.structure->kind : opt.trace.accel;
   if (kind != AccelKind::Brute && opt.trace.triangle != TriangleAlgo::Watertight)
     throw Error(std::string("the ") + to_string(opt.trace.triangle) + " triangle test is available with --accel brute only; '" +
                 to_string(kind) + "' uses the watertight test");
-  if (opt.structure) {
-    check_structure_matches(*opt.structure, scene, "the given structure");
-    d.accel = *opt.structure;
-    d.accel.stats.build_ms = 0.0;  // nothing built for this render
-  } else {
-    d.accel = build_accel(opt.trace.accel, scene.packed_primitives(), opt.trace.build);
-  }
-  d.spheres = scene.spheres;
+  if (opt.structure) check_structure_matches(*opt.structure, scene, "the given structure");
   d.tri_material = scene.tri_material;
   if (scene.normals.size() == scene.indices.size()) d.normals = scene.normals;
   check_textures(scene);
@@ -469,12 +516,20 @@ Image render(const Scene& scene, const RenderOptions& opt, RenderStats* stats_ou
   CameraFrame frame = make_camera_frame(cam, opt.width, opt.height);
   frame.lens_radius = opt.aperture;
   frame.focus_distance = opt.focus_distance > 0.f ? opt.focus_distance : length(cam.target - cam.eye);
-  const PixelParams params = make_pixel_params(data, frame, opt);
+  // the one copy of the geometry and structure: the Tracer's (built on the GPU by the GPU builders
+  // where TraceOptions asks for them). Hits are not refined (TraceOptions::refine_t): the
+  // megakernel runs the traversal itself, and both pipelines must see the same t.
+  TraceOptions topt = opt.trace;
+  topt.refine_t = false;
+  std::unique_ptr<Tracer> tracer =
+      opt.structure ? std::make_unique<Tracer>(BuiltAccel(*opt.structure), topt) : std::make_unique<Tracer>(scene, topt);
+  const PixelParams params = make_pixel_params(data, tracer->trace_view().records, frame, opt);
   const uint32_t spp = resolved_spp(opt);
   const bool aov = opt.aov_albedo || opt.aov_normal || opt.aov_depth;
   const size_t npix = size_t(frame.width) * frame.height;
-  Accumulators acc;
+  FilmData acc;
   acc.sum.assign(npix, Vec3f(0.f));
+  acc.rays.assign(npix, 0ull);
   if (aov) {
     acc.albedo.assign(npix, Vec3f(0.f));
     acc.normal.assign(npix, Vec3f(0.f));
@@ -482,11 +537,11 @@ Image render(const Scene& scene, const RenderOptions& opt, RenderStats* stats_ou
     acc.depth_hits.assign(npix, 0u);
   }
   stats.setup_ms = ms_since(t0);
-  stats.build_ms = data.accel.stats.build_ms;
+  stats.build_ms = opt.structure ? 0.0 : tracer->build_stats().build_ms;
   if (opt.trace.device == DeviceKind::Cuda)
-    render_cuda(data, params, opt, spp, aov, acc.sum, acc.albedo, acc.normal, acc.depth, acc.depth_hits, stats);
+    render_cuda(data, *tracer, params, opt, spp, acc, stats);
   else
-    render_cpu(data, params, opt, spp, aov, acc, stats);
+    render_cpu(*tracer, params, opt, spp, acc, stats);
   Image img(frame.width, frame.height);
   const float inv = stats.spp > 0 ? 1.f / float(stats.spp) : 0.f;
   for (size_t i = 0; i < npix; ++i) img.pixels[i] = acc.sum[i] * inv;

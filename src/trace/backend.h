@@ -63,6 +63,8 @@ class Backend {
   virtual void set_image_width(uint32_t width) = 0;
   /// A query of an instanced scene (the instances backends; the others throw).
   virtual void trace_instances(const InstanceCall& call, TraceTiming& timing);
+  /// The structure in the backend's memory (Tracer::trace_view; the instances backends throw).
+  virtual TraceView trace_view() const;
 };
 
 /// Turns a backend's refinement of t off for a scope: the walks' inner queries.

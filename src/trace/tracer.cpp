@@ -167,6 +167,10 @@ void Backend::trace_instances(const InstanceCall&, TraceTiming&) {
   throw Error("this Tracer's scene has no instances: the *_instances queries need a Scene with instances");
 }
 
+TraceView Backend::trace_view() const {
+  throw Error("this Tracer traces instances (two levels): it has no single structure to hand out (flatten the scene)");
+}
+
 namespace {
 
 /// The structures an instanced scene's meshes may use on `device`.
@@ -370,6 +374,7 @@ void Tracer::list_hits_device(const Ray* d_rays, size_t n, uint32_t* d_splits,
 size_t Tracer::accel_bytes() const { return backend_->accel_bytes(); }
 const AccelBuildStats& Tracer::build_stats() const { return backend_->build_stats(); }
 KernelInfo Tracer::kernel_info(bool any_hit) const { return backend_->kernel_info(any_hit); }
+TraceView Tracer::trace_view() const { return backend_->trace_view(); }
 void Tracer::set_image_width(uint32_t width) {
   opt_.image_width = width;
   backend_->set_image_width(width);

@@ -2,6 +2,7 @@
 // rounding, the same bytes for the same seed, and an environment map sampled on the device.
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <filesystem>
 #include <string>
 
@@ -100,5 +101,49 @@ TEST(GpuPath, TexturedGltfMatchesCpu) {
     compare(cpu, gpu, &mean_abs, &bad);
     EXPECT_LT(mean_abs, 0.02) << rel;
     EXPECT_LT(bad, 0.08) << rel;
+  }
+}
+
+// The wavefront pipeline on the device (a kernel per stage, queues in device memory, the Tracer's
+// device queries) gives the megakernel's bytes for the same options: the Cornell box, alpha-tested
+// and textured glTFs, an environment map with AOVs; the GPU-built BVH (lbvh) as well.
+TEST(GpuPath, WavefrontEqualsMegakernel) {
+  REQUIRE_GPU_FOR_PATHS();
+  const auto same = [](const Image& a, const Image& b) {
+    return a.pixels.size() == b.pixels.size() && std::memcmp(a.pixels.data(), b.pixels.data(), a.pixels.size() * sizeof(Vec3f)) == 0;
+  };
+  const auto check = [&](const Scene& s, RenderOptions o, const char* what) {
+    Image albedo_m, albedo_w;
+    o.aov_albedo = &albedo_m;
+    RenderStats ms, ws;
+    o.pipeline = RenderPipeline::Megakernel;
+    const Image mega = render(s, o, &ms);
+    o.pipeline = RenderPipeline::Wavefront;
+    o.aov_albedo = &albedo_w;
+    const Image wave = render(s, o, &ws);
+    EXPECT_TRUE(same(mega, wave)) << what;
+    EXPECT_TRUE(same(albedo_m, albedo_w)) << what;
+    EXPECT_EQ(ms.rays, ws.rays) << what;
+  };
+  RenderOptions o = path_opts(DeviceKind::Cuda);
+  o.trace.accel = AccelKind::Bvh;
+  check(load_scene("demo"), o, "demo");
+  const std::string env = std::string(CUTRACE_SCENES_DEFAULT) + "/envmaps/studio_small_03_1k.hdr";
+  if (std::filesystem::exists(env)) {
+    RenderOptions e = o;
+    e.env_map = env;
+    check(load_scene("demo"), e, "demo + environment map");
+  }
+  for (const char* rel : {"cornell_box/CornellBox-Original.obj", "glass_vase_flowers/GlassVaseFlowers.gltf",
+                          "toy_car/ToyCar.gltf"}) {
+    if (!test::have_scene(rel)) continue;
+    const Scene s = load_scene(test::scene_path(rel));
+    check(s, o, rel);
+    RenderOptions l = o;
+    l.trace.build.bvh_builder = BvhBuilder::Lbvh;  // built on the device
+    check(s, l, rel);
+    RenderOptions c = o;
+    c.trace.accel = AccelKind::Cwbvh;
+    check(s, c, rel);
   }
 }

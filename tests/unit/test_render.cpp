@@ -134,11 +134,11 @@ TEST(Render, CornellBoxSphereFromSharedScenes) {
 TEST(Render, ShadingNormalsAreInterpolated) {
   // one triangle with corner normals tilted apart: the shading normal at a hit is their
   // barycentric blend, while the geometric normal stays the face's
-  const PackedTriangle tri{Vec3f(0, 0, 0), 0, Vec3f(1, 0, 0), 0, Vec3f(0, 1, 0), 0};
+  const PackedPrim tri = pack_triangle(Vec3f(0, 0, 0), Vec3f(1, 0, 0), Vec3f(0, 1, 0), 0);
   const Vec3f corners[3] = {normalize(Vec3f(-1, 0, 1)), normalize(Vec3f(1, 0, 1)), Vec3f(0, 0, 1)};
   const uint32_t mat = 0;
   ShadingView v;
-  v.tris = &tri;
+  v.prims = &tri;
   v.num_tris = 1;
   v.tri_material = &mat;
   v.normals = corners;

@@ -354,8 +354,9 @@ TEST(PathRender, NeeAndBsdfSamplingAgree) {
     }
     bool occluded(const Ray& r) const { return closest(r).valid(); }
   } tracer{&tris};
+  const std::vector<PackedPrim> prims = s.packed_primitives();
   ShadingView sv;
-  sv.tris = tris.data();
+  sv.prims = prims.data();
   sv.num_tris = uint32_t(tris.size());
   sv.tri_material = s.tri_material.data();
   sv.materials = s.materials.data();

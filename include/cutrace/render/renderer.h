@@ -15,9 +15,18 @@
 
 namespace cutrace {
 
+/// How the path tracer is organised into kernels (the lecture's kernel architecture, for shading):
+/// - Megakernel: one thread (CPU: one loop iteration) per pixel runs every bounce of its samples,
+///   tracing each ray through the structure inside the same kernel;
+/// - Wavefront: stages over queues of paths (render/wavefront.h: generate, extend, shade, shadow,
+///   accumulate), the extension and shadow queues traced by the Tracer's batch queries. The path
+///   integrator only. Both give the same image bytes for the same options on one backend.
+enum class RenderPipeline : uint8_t { Megakernel = 0, Wavefront = 1 };
+
 struct RenderOptions {
   uint32_t width = 640, height = 480;
   Integrator integrator = Integrator::Whitted;
+  RenderPipeline pipeline = RenderPipeline::Megakernel;  ///< the path tracer's kernel organisation
   /// Whitted: reflection/refraction depth, 0..kMaxRenderDepth. Path: bounces, 0..kMaxPathDepth
   /// (0: emitters and the environment seen directly).
   int max_depth = 5;
@@ -36,8 +45,9 @@ struct RenderOptions {
   std::optional<Camera> camera;      ///< overrides the scene's camera
   std::vector<PointLight> lights;    ///< overrides the scene's lights when not empty
   /// A structure built (or loaded, builders/structure_file.h) beforehand over this scene's
-  /// primitives: used instead of building trace.accel, so a sequence of frames builds once. Its
-  /// kind replaces trace.accel; the renderer checks that it holds the scene's primitives.
+  /// primitives: the render's Tracer traces it instead of building trace.accel, so a sequence of
+  /// frames builds once. Its kind replaces trace.accel; the renderer checks that it holds the
+  /// scene's primitives.
   std::shared_ptr<const BuiltAccel> structure;
   /// Called with the fraction done (0..1) from the calling thread, at least at the end.
   std::function<void(double)> progress;
@@ -56,6 +66,10 @@ struct RenderStats {
   uint32_t num_lights = 0;  ///< lights the integrator samples (point, spot, emissive triangles)
   uint32_t spp = 0;         ///< samples per pixel rendered
 };
+
+/// "megakernel" | "wavefront"; throws cutrace::Error naming the choices otherwise.
+RenderPipeline parse_pipeline(const std::string& s);
+const char* to_string(RenderPipeline p);
 
 /// "whitted" | "path"; throws cutrace::Error naming the choices otherwise.
 Integrator parse_integrator(const std::string& s);

@@ -13,8 +13,7 @@
 
 #include "cutrace/core/bits.h"
 #include "cutrace/core/ray.h"
-#include "cutrace/geometry/sphere.h"
-#include "cutrace/geometry/triangle.h"
+#include "cutrace/geometry/primitive.h"
 #include "cutrace/render/sampler.h"
 #include "cutrace/render/texture.h"
 #include "cutrace/scene/material.h"
@@ -28,11 +27,13 @@ constexpr float kSurfaceEpsilonRelative = 1e-5f;
 /// Deepest recursion the renderer supports (bounds the per-thread stack).
 constexpr int kMaxRenderDepth = 16;
 
-/// What shading reads (POD view). Triangles in primitive-id order.
+/// What shading reads (POD view). The geometry is the Tracer's own: shading reads a hit's vertices
+/// (or sphere) from the very primitive records the traversal tests (TraceView::records), so the
+/// renderer holds no second copy of the scene.
 struct ShadingView {
-  const PackedTriangle* tris = nullptr;
+  const PackedPrim* prims = nullptr;      ///< the records, in the structure's order
+  const uint32_t* slot_of_id = nullptr;   ///< primitive id → index into prims; null: the same index
   uint32_t num_tris = 0;
-  const Sphere* spheres = nullptr;
   const uint32_t* tri_material = nullptr;
   const Vec3f* normals = nullptr;  ///< 3 shading normals per triangle (zero: none), or null
   const Vec2f* uvs = nullptr;      ///< 3 texture coordinates per triangle, or null (all (0, 0))
@@ -57,12 +58,17 @@ struct SurfacePoint {
   uint32_t material;
 };
 
+/// The record of primitive `id` (triangle: p0, p1, p2; sphere: centre p0, radius p1.x).
+CT_HDI const PackedPrim& shading_prim(const ShadingView& s, uint32_t id) {
+  return s.prims[s.slot_of_id ? s.slot_of_id[id] : id];
+}
+
 CT_HDI SurfacePoint surface_point(const ShadingView& s, const Ray& r, const Hit& h) {
   SurfacePoint sp;
+  const PackedPrim& t = shading_prim(s, h.prim);
   if (h.prim < s.num_tris) {
-    const PackedTriangle& t = s.tris[h.prim];
-    sp.p = t.v0 * (1.f - h.u - h.v) + t.v1 * h.u + t.v2 * h.v;
-    sp.n = triangle_normal(t.v0, t.v1, t.v2);
+    sp.p = t.p0 * (1.f - h.u - h.v) + t.p1 * h.u + t.p2 * h.v;
+    sp.n = triangle_normal(t.p0, t.p1, t.p2);
     sp.ns = sp.n;
     if (s.normals) {
       const Vec3f* c = s.normals + 3 * size_t(h.prim);
@@ -74,13 +80,11 @@ CT_HDI SurfacePoint surface_point(const ShadingView& s, const Ray& r, const Hit&
     }
     sp.material = s.tri_material[h.prim];
   } else {
-    const uint32_t k = h.prim - s.num_tris;
-    const Sphere& sph = s.spheres[k];
-    const Vec3f d = ray_at(r, h.t) - sph.center;
+    const Vec3f d = ray_at(r, h.t) - t.p0;
     sp.n = normalize(d);
     sp.ns = sp.n;
-    sp.p = sph.center + sp.n * sph.radius;
-    sp.material = s.sphere_material[k];
+    sp.p = t.p0 + sp.n * t.p1.x;
+    sp.material = s.sphere_material[h.prim - s.num_tris];
   }
   return sp;
 }
@@ -111,9 +115,9 @@ CT_HDI Vec3f apply_normal_map(const ShadingView& s, const Hit& h, Vec3f ns, Vec3
     w = tc[0].w < 0.f ? -1.f : 1.f;
   } else {
     if (!s.uvs) return ns;
-    const PackedTriangle& tri = s.tris[h.prim];
+    const PackedPrim& tri = shading_prim(s, h.prim);
     const Vec2f* c = s.uvs + 3 * size_t(h.prim);
-    const Vec3f e1 = tri.v1 - tri.v0, e2 = tri.v2 - tri.v0;
+    const Vec3f e1 = tri.p1 - tri.p0, e2 = tri.p2 - tri.p0;
     const float du1 = c[1].x - c[0].x, dv1 = c[1].y - c[0].y, du2 = c[2].x - c[0].x, dv2 = c[2].y - c[0].y;
     const float det = du1 * dv2 - du2 * dv1;
     if (!(det != 0.f) || !isfinite(det)) return ns;
@@ -174,6 +178,16 @@ CT_HDI bool hit_is_opaque(const ShadingView& s, const Ray& r, const Hit& h) {
 /// Alpha-tested hits skipped layer after layer this many times at most; the next hit then counts.
 constexpr int kMaxAlphaLayers = 64;
 
+/// One step of the alpha continuation: whether hit `h` of `r`, the ray's `layer`-th re-trace, is
+/// skipped (its material's alpha rejects it and fewer than kMaxAlphaLayers were skipped); if so,
+/// r.tmin moves to the next float after it, ready to trace again. The megakernel loops over it
+/// (AlphaTestedTrace), the wavefront runs it as a stage over its queues (render/wavefront.h).
+CT_HDI bool alpha_skip(const ShadingView& s, Ray& r, const Hit& h, int layer) {
+  if (layer >= kMaxAlphaLayers || !h.valid() || hit_is_opaque(s, r, h)) return false;
+  r.tmin = nextafterf(fmaxf(h.t, r.tmin), INFINITY);
+  return true;
+}
+
 /// The renderer's tracer with alpha testing as a hit continuation: a closest hit that its
 /// material's alpha rejects (hit_is_opaque) is skipped by tracing the same ray again from the next
 /// float after its distance (the re-based traversal never finds a hit at t again from there, and
@@ -190,8 +204,7 @@ struct AlphaTestedTrace {
   CT_HD Hit closest(Ray r) const {
     Hit h = tr.closest(r);
     if (!s.alpha_tested) return h;
-    for (int layer = 0; layer < kMaxAlphaLayers && h.valid() && !hit_is_opaque(s, r, h); ++layer) {
-      r.tmin = nextafterf(fmaxf(h.t, r.tmin), INFINITY);
+    for (int layer = 0; alpha_skip(s, r, h, layer); ++layer) {
       h = tr.closest(r);
       ++*rays;
     }

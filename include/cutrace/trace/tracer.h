@@ -16,9 +16,11 @@
 #include <string>
 
 #include "cutrace/accel/accel.h"
+#include "cutrace/accel/bvh_wide_cpu.h"
 #include "cutrace/accel/leaf.h"
 #include "cutrace/builders/builder.h"
 #include "cutrace/scene/scene.h"
+#include "cutrace/trace/refine_t.h"
 
 namespace cutrace {
 
@@ -172,6 +174,23 @@ struct InstanceArrays {
   uint32_t* instance_ids = nullptr;     ///< closest hit: n instance ids out (kInvalidId on a miss), or null
 };
 
+/// The structure a Tracer traces, where its backend keeps it (host memory for a CPU Tracer, the
+/// device's for a CUDA one), for code that runs the shared per-ray traversal (`trace_ray`,
+/// accel/leaf.h) inside its own loops or kernels — the renderer's megakernel — instead of holding a
+/// second copy of the scene. Valid while the Tracer lives and until update_vertices changes it.
+struct TraceView {
+  AccelKind kind = AccelKind::Brute;
+  const BuiltAccel* built = nullptr;  ///< host: the View bytes (BuiltAccel::view_as(blob)) and the re-basing frame
+  const uint8_t* blob = nullptr;      ///< the structure's blob in the backend's memory
+  /// The primitive records (structure order, with their ids) and the id → slot map, backend memory.
+  RefineView records;
+  /// A CPU Tracer tracing bvh in the 8-wide layout (accel/bvh_wide_cpu.h): that layout and the
+  /// instruction set of its kernels; the binary View is then not what the queries run.
+  bool wide = false;
+  WideBvhView wide_view;
+  CpuIsa wide_isa = CpuIsa::Portable;
+};
+
 class Backend;
 class Walker;
 struct FaceTable;
@@ -265,6 +284,9 @@ class Tracer {
   const AccelBuildStats& build_stats() const;
   /// Resources and occupancy of the kernel that closest_hit (any_hit = false) or any_hit launches.
   KernelInfo kernel_info(bool any_hit) const;
+  /// The structure and primitive records in the backend's memory (TraceView). Throws
+  /// cutrace::Error for an instanced Tracer (two levels: no single structure to hand out).
+  TraceView trace_view() const;
 
  private:
   TraceOptions opt_;

@@ -57,6 +57,18 @@ class CpuBackend final : public Backend {
     return {built_.prims.data(), slot_of_id_.empty() ? nullptr : slot_of_id_.data(), uint32_t(built_.prims.size())};
   }
 
+  TraceView trace_view() const override {
+    TraceView v;
+    v.kind = built_.kind;
+    v.built = &built_;
+    v.blob = built_.blob.data();
+    v.records = refine_view();
+    v.wide = use_wide_;
+    if (use_wide_) v.wide_view = wide_.view(built_.prims.data());
+    v.wide_isa = isa_;
+    return v;
+  }
+
   /// The host refit (builders/accel_refit.h); the wide layout is converted again from the refit
   /// binary tree (its collapse depends on the boxes).
   bool refit(const std::vector<PackedPrim>& by_id, RefitReport& report) override {

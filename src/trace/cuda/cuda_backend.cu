@@ -91,6 +91,15 @@ class CudaBackend final : public Backend {
 
   RefineView refine_view() const override { return {prims_.get(), slot_of_id_.get(), uint32_t(built_.prims.size())}; }
 
+  TraceView trace_view() const override {
+    TraceView v;
+    v.kind = built_.kind;
+    v.built = &built_;
+    v.blob = reinterpret_cast<const uint8_t*>(blob_.get());
+    v.records = refine_view();
+    return v;
+  }
+
   /// bvh, bvh-stackless: the refit kernels on the device arrays (gpu_refit.h; the host copy of the
   /// nodes stays as built, for statistics). cwbvh: refit and requantized on the host copy, then
   /// uploaded (its quantization is host code; report.ms includes the upload).
