@@ -641,6 +641,26 @@ def plot_peers(recs, path):
     return "cutrace CPU vs Embree vs cutrace CUDA on the same rays"
 
 
+def render_section(renders):
+    """Path-tracing records (`cutrace render --record`): samples/s and rays/s per pipeline."""
+    if not renders:
+        return []
+    lines = ["## Path tracing (`cutrace render --record`)", "",
+             "Every extension, shadow and alpha re-trace ray counted; rates over the render time (kernel time",
+             "on the GPU, wall time of the sample loop on the CPU). The latest record per card, scene, size,",
+             "depth and pipeline.", ""]
+    last = latest(renders, lambda r: (r["card"], r["scene"], r["width"], r["height"], r["max_depth"], r["integrator"],
+                                      r["pipeline"], r["accel"]))
+    rows = []
+    for r in sorted(last.values(), key=lambda r: (r["card"], r["scene"], r["width"], r["pipeline"])):
+        rows.append([r["scene"], f'{r["width"]}×{r["height"]}', r["spp"], r["max_depth"], r["accel"], r["pipeline"],
+                     card_short(r["card"]), fmt(r["samples_per_s"] / 1e6, 3), rate_str(r["mrays_per_s"]),
+                     fmt(r["rays"]), r["commit"], r["date"][:10], r["_file"]])
+    lines.append(table(rows, ["scene", "image", "spp", "depth", "accel", "pipeline", "card", "Msamples/s", "Mrays/s",
+                              "rays", "commit", "date", "file"]))
+    return lines + [""]
+
+
 def instances_section(instanced, recs):
     """Instanced scenes (`cutrace bench --instances N`) beside the same mesh traced alone."""
     if not instanced:
@@ -673,6 +693,8 @@ def main():
     ap.add_argument("--images", default=None, help="folder for the PNGs (default: images/ beside --out)")
     a = ap.parse_args()
     recs = load(a.results)
+    renders = [r for r in recs if r.get("record") == "render"]  # cutrace render --record: their own table
+    recs = [r for r in recs if r.get("record") != "render"]
     instanced = [r for r in recs if r.get("instances")]  # their own table: not the mesh's rates
     recs = [r for r in recs if not r.get("instances")]
     images = a.images or os.path.join(os.path.dirname(a.out) or ".", "images")
@@ -706,6 +728,7 @@ def main():
     lines += cpu_traversal_section(recs)
     lines += device_tables(recs)
     lines += instances_section(instanced, recs)
+    lines += render_section(renders)
     lines += distributed_section(a.results)
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     tmp = a.out + ".tmp"

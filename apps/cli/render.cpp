@@ -136,6 +136,8 @@ void append_render_record(const RenderCommand& c, const RenderOptions& opt, cons
   nlohmann::json rec;
   rec["record"] = "render";
   rec["scene"] = std::filesystem::path(c.scene).filename().string();
+  rec["view"] = c.view.empty() ? nlohmann::json(nullptr) : nlohmann::json(c.view.substr(c.view.rfind(':') + 1));
+  rec["env"] = opt.env_map.empty() ? nlohmann::json(nullptr) : nlohmann::json(std::filesystem::path(opt.env_map).filename().string());
   rec["tris"] = scene.num_triangles();
   rec["device"] = to_string(opt.trace.device);
   rec["card"] = opt.trace.device == DeviceKind::Cuda ? cuda_device_description() : cpu_description(opt.trace.threads);

@@ -255,6 +255,7 @@ def render(
     focus_distance: float = 0.0,
     env: PathLike | None = None,
     env_intensity: float = 1.0,
+    pipeline: Literal["megakernel", "wavefront"] | str = "megakernel",
 ) -> npt.NDArray[np.float32]:
     """Renders with the Whitted integrator or the path tracer: linear-RGB float32 (height, width, 3)."""
 

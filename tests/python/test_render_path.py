@@ -33,3 +33,14 @@ def test_bad_path_options_are_value_errors():
         cutrace.render("demo", 8, 8, device="cpu", env="sky.hdr")
     with pytest.raises(RuntimeError, match="missing.hdr"):
         cutrace.render("demo", 8, 8, device="cpu", integrator="path", env="missing.hdr")
+
+
+def test_wavefront_pipeline_gives_the_megakernel_image():
+    opts = dict(device="cpu", integrator="path", spp=3, seed=2, max_depth=5)
+    mega = cutrace.render("demo", 20, 14, **opts)
+    wave = cutrace.render("demo", 20, 14, pipeline="wavefront", **opts)
+    assert np.array_equal(mega, wave)
+    with pytest.raises(ValueError, match="megakernel, wavefront"):
+        cutrace.render("demo", 8, 8, device="cpu", integrator="path", pipeline="sorted")
+    with pytest.raises(ValueError, match="path integrator"):
+        cutrace.render("demo", 8, 8, device="cpu", pipeline="wavefront")

@@ -5,15 +5,19 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <fstream>
 #include <string>
 
 #include "cutrace/core/error.h"
+#include "cutrace/render/image.h"
 #include "cutrace/render/renderer.h"
 #include "cutrace/render/wavefront.h"
 #include "cutrace/scene/loaders.h"
 #include "cutrace/scene/procedural.h"
 #include "cutrace/trace/tracer.h"
+#include "cli_run.h"
 #include "test_util.h"
+#include <nlohmann/json.hpp>
 
 using namespace cutrace;
 
@@ -199,4 +203,43 @@ TEST(TraceView, RecordsAreTheTracersOwn) {
   iopt.accel = AccelKind::Bvh;
   Tracer ti(inst, iopt);
   EXPECT_THROW(ti.trace_view(), Error);
+}
+
+// `cutrace render --pipeline wavefront` writes the megakernel's image; --record appends one JSON line
+// per render with the rates; bad values exit non-zero and leave no file.
+TEST(WavefrontRender, CommandLine) {
+  namespace fs = std::filesystem;
+  const fs::path d = temp_dir("wavefront");
+  const std::string common = " --width 12 --height 10 --device cpu -q --spp 2 --max-depth 3 ";
+  const std::string rec = (d / "render.jsonl").string();
+  for (const char* p : {"megakernel", "wavefront"}) {
+    const CliRun r = run_cli("render demo -o " + (d / (std::string(p) + ".exr")).string() + common + "--integrator path --pipeline " +
+                             p + " --record " + rec);
+    ASSERT_EQ(r.code, 0) << r.output;
+  }
+  const Image a = read_exr((d / "megakernel.exr").string()), b = read_exr((d / "wavefront.exr").string());
+  EXPECT_EQ(a.pixels.size(), 120u);
+  EXPECT_TRUE(same_bytes(a, b));
+  std::ifstream f(rec);
+  std::string line;
+  std::vector<nlohmann::json> lines;
+  while (std::getline(f, line)) lines.push_back(nlohmann::json::parse(line));
+  ASSERT_EQ(lines.size(), 2u);
+  EXPECT_EQ(lines[0]["pipeline"], "megakernel");
+  EXPECT_EQ(lines[1]["pipeline"], "wavefront");
+  for (const auto& l : lines) {
+    EXPECT_EQ(l["record"], "render");
+    EXPECT_EQ(l["spp"], 2);
+    EXPECT_GT(l["samples_per_s"].get<double>(), 0.0);
+    EXPECT_GT(l["mrays_per_s"].get<double>(), 0.0);
+    EXPECT_EQ(l["rays"], lines[0]["rays"]);
+  }
+  fs::remove_all(d);
+  fs::create_directories(d);
+  for (const char* bad : {"--integrator path --pipeline sorted", "--pipeline wavefront --integrator whitted"}) {
+    const CliRun r = run_cli("render demo -o " + (d / "x.png").string() + common + bad + " --record " + rec);
+    EXPECT_NE(r.code, 0) << bad;
+    EXPECT_TRUE(fs::is_empty(d)) << bad << " left a file";
+  }
+  fs::remove_all(d);
 }

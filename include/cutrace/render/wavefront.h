@@ -17,6 +17,10 @@
 /// Every stage calls the per-bounce functions of render/path.h the megakernel calls, and each path
 /// draws its sampler dimensions in the same order, so a wave's image equals the megakernel's bit
 /// for bit. Queues are compacted by an atomic counter per queue (queue_push).
+///
+/// Memory per path of a wave (wavefront_bytes_per_path in src/render/wavefront_driver.h): the
+/// WavePath, two extension queue entries, one shadow queue entry, and with alpha testing a hit for
+/// the shadow entry and three entry lists.
 
 #include <cstdint>
 
@@ -24,11 +28,20 @@
 
 namespace cutrace {
 
-/// Appends to a queue: the next free slot (an atomic add on the counter; the order of slots is not
-/// deterministic, and nothing depends on it — every path's numbers are its own).
+/// Appends to a queue: the next free slot. On the GPU the threads of a warp that append together
+/// take their slots with one atomic add (the lowest active lane adds their number and hands the base
+/// out by a shuffle); on the CPU each append is one relaxed atomic add. The order of slots is not
+/// deterministic, and nothing depends on it: every path's numbers are its own.
 CT_HDI uint32_t queue_push(uint32_t* counter) {
 #if CT_DEVICE_CODE
-  return atomicAdd(counter, 1u);
+  const unsigned active = __activemask();
+  unsigned lane;
+  asm("mov.u32 %0, %%laneid;" : "=r"(lane));
+  const int leader = __ffs(active) - 1;
+  uint32_t base = 0;
+  if (int(lane) == leader) base = atomicAdd(counter, uint32_t(__popc(active)));
+  base = __shfl_sync(active, base, leader);
+  return base + uint32_t(__popc(active & ((1u << lane) - 1u)));
 #else
   return __atomic_fetch_add(counter, 1u, __ATOMIC_RELAXED);
 #endif
