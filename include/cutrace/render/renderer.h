@@ -41,7 +41,9 @@ struct RenderOptions {
   std::string env_map;               ///< equirectangular .hdr/.exr environment (path), or empty
   float env_intensity = 1.f;         ///< scale of env_map's radiance
   std::vector<SpotLight> spot_lights;  ///< added to the scene's lights (path)
-  TraceOptions trace;                ///< device, triangle test, CPU threads
+  /// Device, structure, builder, triangle test, CPU threads of the render's Tracer (its
+  /// `refine_t` is not used: render hits are never refined, so both pipelines see the same t).
+  TraceOptions trace;
   std::optional<Camera> camera;      ///< overrides the scene's camera
   std::vector<PointLight> lights;    ///< overrides the scene's lights when not empty
   /// A structure built (or loaded, builders/structure_file.h) beforehand over this scene's
