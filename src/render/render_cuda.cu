@@ -86,7 +86,7 @@ struct DeviceExec {
 };
 
 /// Paths per wave on the GPU: a 1920 × 1080 image's sample in one wave (memory per path:
-/// wavefront_bytes_per_path).
+/// wavefront_bytes_per_path; fewer where half the free memory holds fewer).
 constexpr uint32_t kDeviceWavePaths = 1u << 21;
 
 }  // namespace
@@ -168,7 +168,11 @@ void render_cuda(const ShadingData& data, Tracer& tracer, const PixelParams& hos
   };
   if (opt.pipeline == RenderPipeline::Wavefront) {
     const uint32_t np = uint32_t(npix);
-    const uint32_t capacity = std::min(np, kDeviceWavePaths);
+    // waves of at most kDeviceWavePaths, and of no more than half the free memory
+    size_t free_bytes = 0, total_bytes = 0;
+    cuda::check(cudaMemGetInfo(&free_bytes, &total_bytes), "querying free device memory");
+    const size_t fit = free_bytes / 2 / wavefront_bytes_per_path(params.shade.alpha_tested != 0);
+    const uint32_t capacity = uint32_t(std::max<size_t>(1, std::min<size_t>({np, kDeviceWavePaths, fit})));
     DeviceExec ex{tracer};
     WavefrontTracer<DeviceExec> wf(ex, params, aov, capacity);
     passes([&](uint32_t n) {
