@@ -39,8 +39,10 @@ add_dependencies(cutrace_tests cutrace)
 
 # GPU tests: the public API with device = cuda; every test skips when no CUDA device is usable. One
 # at a time (resource lock "gpu"; CPU tests still run beside them): some measure free device memory.
+# Built only with the CUDA backend: without it there is nothing for them to test (some call the
+# CUDA runtime directly for device arrays).
 file(GLOB GPU_SOURCES CONFIGURE_DEPENDS gpu/*.cpp)
-if(GPU_SOURCES)
+if(GPU_SOURCES AND CUTRACE_HAS_CUDA)
   cutrace_test_suite(cutrace_gpu_tests gpu SOURCES ${GPU_SOURCES} PROPERTIES RESOURCE_LOCK gpu)
 endif()
 

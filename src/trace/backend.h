@@ -76,6 +76,8 @@ class Backend {
   /// Instanced backends: what the walks read of the scene (in the backend's memory; valid until
   /// the next update_instances). The others throw.
   virtual InstancedSurfaces instanced_surfaces() const;
+  /// The structure in the backend's memory (Tracer::trace_view; the instances backends throw).
+  virtual TraceView trace_view() const;
 };
 
 /// A backend's refine_t and flat_ids set for a scope (the walks' inner queries: unrefined, with

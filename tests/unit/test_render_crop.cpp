@@ -90,6 +90,22 @@ TEST(RenderCrop, WindowsHoldTheFullRendersPixels) {
   }
 }
 
+// The wavefront pipeline's windows (its waves run over the window's pixels) hold the megakernel's
+// full-frame pixels too, including a window spanning several CPU waves' worth of rows.
+TEST(RenderCrop, WavefrontWindowsHoldTheMegakernelsPixels) {
+  const Scene s = load_scene("demo");
+  const RenderOptions o = options(Integrator::Path);
+  const Rendered full = render_frame(s, o, std::nullopt);
+  RenderOptions wf = o;
+  wf.pipeline = RenderPipeline::Wavefront;
+  for (const CropWindow& w : {CropWindow{0, 0, 1, 1}, CropWindow{36, 22, 37, 23}, CropWindow{0, 11, 37, 12},
+                              CropWindow{20, 0, 21, 23}, CropWindow{5, 3, 37, 23}, CropWindow{0, 0, 37, 23}}) {
+    SCOPED_TRACE("window " + std::to_string(w.x0) + "," + std::to_string(w.y0) + "," + std::to_string(w.x1) + "," +
+                 std::to_string(w.y1));
+    expect_window_equal(render_frame(s, wf, w), w, full, o.width, true);
+  }
+}
+
 // Tiles of 16x8 (not dividing 37x23: the last column and row of tiles are narrower) and of one
 // pixel, rendered one by one and pasted, give the full frame; the thread count does not matter.
 TEST(RenderCrop, TilesAssembleIntoTheFullFrame) {
