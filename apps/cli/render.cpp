@@ -41,6 +41,7 @@ struct RenderCommand {
   double time_limit = 0.0;
   unsigned threads = 0;
   bool quiet = false;
+  bool no_mipmaps = false;
   std::vector<std::string> lights;
 };
 
@@ -209,6 +210,7 @@ int run_render(const RenderCommand& c) {
   opt.seed = c.seed;
   opt.aperture = c.aperture;
   opt.focus_distance = c.focus_distance;
+  opt.mipmaps = !c.no_mipmaps;
   if (!c.env.empty()) {
     // FILE[,INTENSITY]: the intensity is the text after the last comma when that parses as a number
     const size_t comma = c.env.rfind(',');
@@ -338,6 +340,7 @@ Command add_render_command(CLI::App& app) {
   cmd->add_option("--seed", c->seed, "sampler seed (same seed, options and device: same image)")->check(number_in(0, 4294967295.0));
   cmd->add_option("--aperture", c->aperture, "thin lens radius in world units (0: pinhole)")->check(number_in(0, 1e30));
   cmd->add_option("--focus-distance", c->focus_distance, "distance in focus (default: eye to target)")->check(number_in(0, 1e30));
+  cmd->add_flag("--no-mipmaps", c->no_mipmaps, "read every texture at full resolution (no mip-mapping; for comparisons)");
   cmd->add_option("--env", c->env, "path: equirectangular .hdr/.exr environment map FILE[,intensity]");
   cmd->add_option("--aov", c->aov, "path: albedo,normal,depth images beside the output (NAME.albedo.exr, ...)");
   cmd->add_option("--camera", c->camera, "eye and target: ex,ey,ez,tx,ty,tz[,vfov]");

@@ -162,9 +162,12 @@ void check_textures(const Scene& scene) {
   if (ts.names.size() != ts.textures.size()) throw Error("texture store: names and textures differ in number");
   for (size_t t = 0; t < ts.textures.size(); ++t) {
     const TextureDesc& d = ts.textures[t];
+    uint64_t mip_texels = 0;  // levels 1 .. levels − 1, from mip_offset
+    for (uint32_t l = 1; l < d.levels && l < 32; ++l) mip_texels += uint64_t(mip_side(d.width, l)) * mip_side(d.height, l);
     if (d.width == 0 || d.height == 0 || d.offset + uint64_t(d.width) * d.height > ts.texels.size() / 4 ||
+        d.levels == 0 || d.levels > mip_level_count(d.width, d.height) || d.mip_offset + mip_texels > ts.texels.size() / 4 ||
         uint32_t(d.wrap_s) > 2 || uint32_t(d.wrap_t) > 2)
-      throw Error("texture " + std::to_string(t) + " (" + ts.names[t] + "): size, texels or wrap mode out of range");
+      throw Error("texture " + std::to_string(t) + " (" + ts.names[t] + "): size, texels, mip levels or wrap mode out of range");
   }
   for (size_t m = 0; m < scene.materials.size(); ++m) {
     const Material& mat = scene.materials[m];
@@ -411,6 +414,8 @@ PixelParams make_pixel_params(const ShadingData& data, const RefineView& records
                               const RenderOptions& opt) {
   PixelParams P;
   P.shade = data.view(records);
+  // a pixel's cone spread angle, α = atan(2 tan(fov / 2) / height) (Akenine-Möller et al. 2021)
+  P.shade.pixel_spread = opt.mipmaps ? float(std::atan(2.0 * frame.tan_half / frame.height)) : 0.f;
   P.lights = data.light_view();
   P.frame = frame;
   P.integrator = opt.integrator;

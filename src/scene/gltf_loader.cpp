@@ -194,16 +194,16 @@ class GltfReader {
       if (!std::isfinite(m.alpha) || !std::isfinite(m.alpha_cutoff) || !(m.alpha_cutoff >= 0.f))
         fail(where + ": baseColorFactor alpha and alphaCutoff must be finite, the cutoff >= 0");
       m.base_color_map = read_texture_slot(pbr.baseColorTexture.index, pbr.baseColorTexture.texCoord,
-                                           pbr.baseColorTexture.extensions, where + " baseColorTexture");
+                                           pbr.baseColorTexture.extensions, where + " baseColorTexture", true);
       m.metal_rough_map = read_texture_slot(pbr.metallicRoughnessTexture.index, pbr.metallicRoughnessTexture.texCoord,
-                                            pbr.metallicRoughnessTexture.extensions, where + " metallicRoughnessTexture");
+                                            pbr.metallicRoughnessTexture.extensions, where + " metallicRoughnessTexture", false);
       m.normal_map = read_texture_slot(g.normalTexture.index, g.normalTexture.texCoord, g.normalTexture.extensions,
-                                       where + " normalTexture");
+                                       where + " normalTexture", false);
       m.normal_scale = float(g.normalTexture.scale);
       m.emissive_map = read_texture_slot(g.emissiveTexture.index, g.emissiveTexture.texCoord, g.emissiveTexture.extensions,
-                                         where + " emissiveTexture");
+                                         where + " emissiveTexture", true);
       m.occlusion_map = read_texture_slot(g.occlusionTexture.index, g.occlusionTexture.texCoord,
-                                          g.occlusionTexture.extensions, where + " occlusionTexture");
+                                          g.occlusionTexture.extensions, where + " occlusionTexture", false);
       m.occlusion_strength = float(g.occlusionTexture.strength);
       if (!std::isfinite(m.normal_scale) || !std::isfinite(m.occlusion_strength))
         fail(where + ": normalTexture scale and occlusionTexture strength must be finite");
@@ -217,8 +217,10 @@ class GltfReader {
 
   /// A material's texture reference (`index` −1: none): the texture, decoded on first use, and
   /// its KHR_texture_transform (offset, rotation, scale) as the slot's coordinate map. Only
-  /// TEXCOORD_0 is read; a reference to another set is refused.
-  TextureSlot read_texture_slot(int index, int tex_coord, const tinygltf::ExtensionMap& ext, const std::string& where) {
+  /// TEXCOORD_0 is read; a reference to another set is refused. `srgb`: read as colour (its mip
+  /// levels are averaged in linear values).
+  TextureSlot read_texture_slot(int index, int tex_coord, const tinygltf::ExtensionMap& ext, const std::string& where,
+                                bool srgb) {
     TextureSlot slot;
     if (index < 0) return slot;
     const auto xf = ext.find("KHR_texture_transform");
@@ -247,18 +249,18 @@ class GltfReader {
       }
     }
     if (tex_coord != 0) fail(where + ": texCoord " + std::to_string(tex_coord) + " (only TEXCOORD_0 is supported)");
-    slot.texture = texture(index, where);
+    slot.texture = texture(index, where, srgb);
     return slot;
   }
 
   /// The store's texture for glTF texture `index` (its image decoded once, its sampler's wrap
-  /// modes and magnification filter).
-  uint32_t texture(int index, const std::string& where) {
+  /// modes and magnification filter), one per colour space it is read in (its mip levels differ).
+  uint32_t texture(int index, const std::string& where, bool srgb) {
     if (index < 0 || size_t(index) >= model_.textures.size())
       fail(where + ": texture " + std::to_string(index) + " does not exist (the file has " +
            std::to_string(model_.textures.size()) + ")");
-    texture_index_.resize(model_.textures.size(), kNoTexture);
-    uint32_t& cached = texture_index_[size_t(index)];
+    texture_index_.resize(2 * model_.textures.size(), kNoTexture);
+    uint32_t& cached = texture_index_[2 * size_t(index) + (srgb ? 1 : 0)];
     if (cached != kNoTexture) return cached;
     const tinygltf::Texture& t = model_.textures[size_t(index)];
     const std::string what = where + ": texture " + std::to_string(index);
@@ -280,7 +282,7 @@ class GltfReader {
       nearest = smp.magFilter == TINYGLTF_TEXTURE_FILTER_NEAREST;
     }
     const Image img = image(t.source, what);
-    cached = scene_.textures.add_texture(img.offset, img.width, img.height, ws, wt, nearest, img.name);
+    cached = scene_.textures.add_texture(img.offset, img.width, img.height, ws, wt, nearest, img.name, srgb);
     return cached;
   }
 
@@ -630,7 +632,7 @@ class GltfReader {
   const tinygltf::Model& model_;
   Scene scene_;
   std::vector<uint32_t> material_index_;  // glTF material → index in scene_.materials
-  std::vector<uint32_t> texture_index_;   // glTF texture → index in scene_.textures (kNoTexture: not yet)
+  std::vector<uint32_t> texture_index_;   // 2 × glTF texture + sRGB → index in scene_.textures (kNoTexture: not yet)
   std::vector<std::optional<Image>> images_;  // glTF image → where its texels are (once decoded)
   std::vector<bool> visited_;
   bool keep_instances_ = false;  ///< LoadOptions::keep_instances

@@ -180,7 +180,9 @@ class MtlParser {
     }
     const TextureWrap wrap = clamp ? TextureWrap::ClampToEdge : TextureWrap::Repeat;
     TextureSlot slot;
-    slot.texture = scene_->textures.add_texture(texel_offset, w, h, wrap, wrap, false, file);
+    // colour maps (map_Kd, map_Ke) are sRGB: their mip levels are averaged in linear values
+    const bool srgb = key == "map_Kd" || key == "map_Ke";
+    slot.texture = scene_->textures.add_texture(texel_offset, w, h, wrap, wrap, false, file, srgb);
     // u' = s u + o; in the flipped v_f = 1 − v: v_f' = s v_f + (1 − s − o)
     const float xf[6] = {scale[0], 0.f, offset[0], 0.f, scale[1], 1.f - scale[1] - offset[1]};
     std::copy(xf, xf + 6, slot.xf);

@@ -186,7 +186,7 @@ TEST(TexturedRender, PixelsEqualTheTextureAtTheirCoordinates) {
     Material m;
     m.diffuse = Vec3f(0.f);
     m.emission = Vec3f(1.f);
-    m.emissive_map.texture = s.textures.add_texture(off, w, h, mode, mode, false, "tex.png");
+    m.emissive_map.texture = s.textures.add_texture(off, w, h, mode, mode, false, "tex.png", true);
     const uint32_t mat = s.add_material("emitter", m);
     // (x, y) ↦ uv = (x + 0.5, 0.5 − y) · ... : u = −0.5 at x = −1, 1.5 at x = 1; v = −0.5 at the top
     add_quad(s, Vec3f(-1, -1, 0), Vec3f(1, -1, 0), Vec3f(1, 1, 0), Vec3f(-1, 1, 0), Vec2f{-0.5f, 1.5f}, Vec2f{1.5f, 1.5f},
@@ -267,7 +267,7 @@ Scene mask_scene(bool with_mask, AlphaMode mode) {
     m.diffuse = Vec3f(0.6f, 0.1f, 0.1f);
     m.alpha_mode = mode;
     m.alpha_cutoff = 0.5f;
-    m.base_color_map.texture = s.textures.add_texture(off, w, h, TextureWrap::ClampToEdge, TextureWrap::ClampToEdge, true, "mask.png");
+    m.base_color_map.texture = s.textures.add_texture(off, w, h, TextureWrap::ClampToEdge, TextureWrap::ClampToEdge, true, "mask.png", true);
     const uint32_t mask = s.add_material("mask", m);
     add_quad(s, Vec3f(-1, -1, 0), Vec3f(1, -1, 0), Vec3f(1, 1, 0), Vec3f(-1, 1, 0), Vec2f{0, 1}, Vec2f{1, 1}, Vec2f{1, 0},
              Vec2f{0, 0}, mask);
@@ -360,7 +360,7 @@ Scene normal_map_scene(Vec3f nt, Vec3f to_light, const Vec4f* tangent) {
   const uint64_t off = s.textures.add_image(png_bytes(1, 1, {enc(nt.x), enc(nt.y), enc(nt.z), 255}), "n.png", &w, &h);
   Material m;
   m.diffuse = Vec3f(1.f);
-  m.normal_map.texture = s.textures.add_texture(off, w, h, TextureWrap::Repeat, TextureWrap::Repeat, false, "n.png");
+  m.normal_map.texture = s.textures.add_texture(off, w, h, TextureWrap::Repeat, TextureWrap::Repeat, false, "n.png", false);
   add_quad(s, Vec3f(-1, -1, 0), Vec3f(1, -1, 0), Vec3f(1, 1, 0), Vec3f(-1, 1, 0), Vec2f{0, 1}, Vec2f{1, 1}, Vec2f{1, 0},
            Vec2f{0, 0}, s.add_material("bumpy", m));
   if (tangent) s.tangents.assign(6, *tangent);
@@ -512,4 +512,192 @@ TEST(TexturedGltf, TextureCoordinateTestSquaresSitWhereTheyShould) {
   EXPECT_GT(tr.x, 0.5f); EXPECT_LT(tr.y, 0.2f);                         // orange
   EXPECT_GT(bl.z, 0.5f); EXPECT_LT(bl.x, 0.1f);                         // blue
   EXPECT_GT(br.y, 0.5f); EXPECT_LT(br.x, 0.1f); EXPECT_LT(br.z, 0.1f);   // green
+}
+
+namespace {
+
+/// An n × n checkerboard of single black and white texels.
+std::vector<uint8_t> checkerboard(uint32_t n) {
+  std::vector<uint8_t> t(size_t(n) * n * 4, 255);
+  for (uint32_t y = 0; y < n; ++y)
+    for (uint32_t x = 0; x < n; ++x)
+      if ((x + y) % 2 == 0) t[(size_t(y) * n + x) * 4] = t[(size_t(y) * n + x) * 4 + 1] = t[(size_t(y) * n + x) * 4 + 2] = 0;
+  return t;
+}
+
+/// Mean and variance of the red channel of an image.
+std::pair<double, double> red_mean_variance(const Image& img) {
+  double s = 0.0, s2 = 0.0;
+  const size_t n = size_t(img.width) * img.height;
+  for (size_t i = 0; i < n; ++i) {
+    const double r = img.pixels[i].x;
+    s += r;
+    s2 += r * r;
+  }
+  const double mean = s / n;
+  return {mean, s2 / n - mean * mean};
+}
+
+}  // namespace
+
+TEST(TextureMip, CheckerboardAveragesToGreyInTheColourSpaceOfItsUse) {
+  TextureStore ts;
+  uint32_t w, h;
+  const uint64_t off = ts.add_image(png_bytes(8, 8, checkerboard(8)), "check.png", &w, &h);
+  const uint32_t col = ts.add_texture(off, w, h, TextureWrap::Repeat, TextureWrap::Repeat, false, "check.png", true);
+  const uint32_t dat = ts.add_texture(off, w, h, TextureWrap::Repeat, TextureWrap::Repeat, false, "check.png", false);
+  const TextureView tv{ts.texels.data(), ts.textures.data(), uint32_t(ts.size())};
+  for (uint32_t t : {col, dat}) {
+    const TextureDesc& d = ts.textures[t];
+    ASSERT_EQ(d.levels, 4u);  // 8, 4, 2, 1
+    for (uint32_t l = 1; l < 4; ++l) {
+      const TextureLevel lv = texture_level(d, l);
+      EXPECT_EQ(lv.width, 8u >> l);
+      EXPECT_EQ(lv.height, 8u >> l);
+      // every texel of levels ≥ 1 is the mean: 0.5 in linear values (sRGB 188, data 128)
+      for (uint32_t y = 0; y < lv.height; ++y)
+        for (uint32_t x = 0; x < lv.width; ++x) {
+          const Vec4f c = fetch_texel(tv, lv, x, y, t == col);
+          EXPECT_NEAR(c.x, 0.5, 0.004) << t << " level " << l;
+          EXPECT_NEAR(c.w, 1.0, 1e-6);
+          EXPECT_EQ(tv.texels[(lv.offset + y * lv.width + x) * 4], t == col ? 188 : 128);
+        }
+    }
+  }
+  // the coarsest level through the sampler: any lod at or beyond it reads the mean
+  EXPECT_NEAR(sample_texture(tv, col, Vec2f{0.3f, 0.7f}, true, 3.f).x, 0.5, 0.004);
+  EXPECT_NEAR(sample_texture(tv, col, Vec2f{0.3f, 0.7f}, true, 40.f).x, 0.5, 0.004);
+  // one copy of the texels: the image, then the two chains of 16 + 4 + 1 texels
+  EXPECT_EQ(ts.texels.size(), size_t(64 + 2 * 21) * 4);
+}
+
+TEST(TextureMip, NonPowerOfTwoLevelsKeepTheMeanAndAppendMovesThem) {
+  std::vector<uint8_t> img(5 * 3 * 4);
+  double mean = 0.0;
+  for (size_t i = 0; i < img.size(); ++i) {
+    img[i] = uint8_t((i * 37 + 11) % 251);
+    if (i % 4 == 0) mean += img[i] / 255.0 / 15.0;
+  }
+  TextureStore ts;
+  uint32_t w, h;
+  const uint64_t off = ts.add_image(png_bytes(5, 3, img), "npot.png", &w, &h);
+  const uint32_t t = ts.add_texture(off, w, h, TextureWrap::ClampToEdge, TextureWrap::ClampToEdge, false, "npot.png", false);
+  const TextureDesc& d = ts.textures[t];
+  ASSERT_EQ(d.levels, 3u);  // 5 × 3, 2 × 1, 1 × 1
+  EXPECT_EQ(mip_level_count(5, 3), 3u);
+  EXPECT_EQ(texture_level(d, 1).width, 2u);
+  EXPECT_EQ(texture_level(d, 1).height, 1u);
+  EXPECT_EQ(texture_level(d, 2).width, 1u);
+  EXPECT_EQ(texture_level(d, 2).height, 1u);
+  EXPECT_EQ(ts.texels.size(), size_t(15 + 2 + 1) * 4);
+  const TextureView tv{ts.texels.data(), ts.textures.data(), 1};
+  // the box filter of the odd sides weights every texel alike: the 1 × 1 level is the image's mean
+  EXPECT_NEAR(fetch_texel(tv, texture_level(d, 2), 0, 0, false).x, mean, 0.5 / 255 + 1e-6);
+  // level 1's two texels: columns [0, 2.5) and [2.5, 5), rows all three
+  double left = 0.0;
+  for (uint32_t y = 0; y < 3; ++y)
+    left += (img[(y * 5 + 0) * 4] + img[(y * 5 + 1) * 4] + 0.5 * img[(y * 5 + 2) * 4]) / 255.0 / 7.5;
+  EXPECT_NEAR(fetch_texel(tv, texture_level(d, 1), 0, 0, false).x, left, 0.5 / 255 + 1e-6);
+  // appended behind another store, the levels move with the image
+  TextureStore two;
+  two.add_image(png_bytes(8, 8, checkerboard(8)), "check.png", &w, &h);
+  const uint32_t moved = two.append(ts);
+  const TextureView tv2{two.texels.data(), two.textures.data(), uint32_t(two.size())};
+  for (float lod : {0.f, 0.5f, 1.f, 1.7f, 2.f})
+    EXPECT_EQ(sample_texture(tv2, moved, Vec2f{0.4f, 0.6f}, false, lod).x, sample_texture(tv, t, Vec2f{0.4f, 0.6f}, false, lod).x) << lod;
+  EXPECT_THROW(ts.add_texture(off, 7, 3, TextureWrap::Repeat, TextureWrap::Repeat, false, "npot.png", false), Error);
+}
+
+TEST(TextureMip, TrilinearMixesTwoLevels) {
+  TextureStore ts;
+  uint32_t w, h;
+  const uint64_t off = ts.add_image(png_bytes(8, 8, checkerboard(8)), "check.png", &w, &h);
+  const uint32_t t = ts.add_texture(off, w, h, TextureWrap::Repeat, TextureWrap::Repeat, false, "check.png", false);
+  const TextureView tv{ts.texels.data(), ts.textures.data(), 1};
+  const Vec2f at{1.5f / 8, 0.5f / 8};  // centre of texel (1, 0): white
+  const float l0 = sample_texture(tv, t, at, false, 0.f).x, l1 = sample_texture(tv, t, at, false, 1.f).x;
+  EXPECT_EQ(l0, 1.f);
+  EXPECT_NEAR(l1, 128.f / 255, 1e-6);
+  EXPECT_NEAR(sample_texture(tv, t, at, false, 0.25f).x, 0.75f * l0 + 0.25f * l1, 1e-6);
+  // no footprint (−∞, NaN) or magnification: level 0 with the texture's own filter, as before
+  EXPECT_EQ(sample_texture(tv, t, at, false, -INFINITY).x, l0);
+  EXPECT_EQ(sample_texture(tv, t, at, false, NAN).x, l0);
+  EXPECT_EQ(sample_texture(tv, t, at, false, -3.f).x, l0);
+}
+
+// The ray cone's level of detail: −∞ without a spread, one level more per doubled distance, more
+// at a grazing angle, and ½ log2 of the texels per world area.
+TEST(TextureMip, RayConeLodGrowsWithDistance) {
+  PackedPrim tri[1] = {};
+  tri[0].p0 = Vec3f(0, 0, 0);
+  tri[0].p1 = Vec3f(2, 0, 0);
+  tri[0].p2 = Vec3f(0, 2, 0);
+  const Vec2f uv[3] = {{0, 0}, {1, 0}, {0, 1}};
+  ShadingView s;
+  s.prims = tri;
+  s.num_tris = 1;
+  s.uvs = uv;
+  SurfacePoint sp;
+  sp.n = Vec3f(0, 0, 1);
+  const Ray r{Vec3f(0.5f, 0.5f, 10.f), 0.f, Vec3f(0, 0, -1), INFINITY};
+  EXPECT_EQ(cone_width_at_hit(s, r, Hit{4.f, 0, 0.25f, 0.25f}, 0.f), -1.f);  // no spread: no cone
+  s.pixel_spread = 1e-3f;
+  float prev = -INFINITY;
+  for (float t : {1.f, 2.f, 4.f, 8.f, 16.f}) {
+    const Hit hit{t, 0, 0.25f, 0.25f};
+    const float w = cone_width_at_hit(s, r, hit, 0.f);
+    EXPECT_FLOAT_EQ(w, 1e-3f * t);
+    const float lod = hit_lod_base(s, r, hit, sp, w);
+    // uv area / world area = 1 / 4: lod = log2(width) − 1
+    EXPECT_NEAR(lod, std::log2(1e-3 * t) - 1.0, 1e-5);
+    if (t > 1.f) {
+      EXPECT_GT(lod, prev);
+      EXPECT_NEAR(lod - prev, 1.0, 1e-5);
+    }
+    prev = lod;
+  }
+  // grazing incidence widens the footprint: cos 60° adds one level
+  const Ray tilted{Vec3f(0.5f, 0.5f, 10.f), 0.f, Vec3f(std::sqrt(3.f) / 2, 0, -0.5f), INFINITY};
+  const Hit hit{4.f, 0, 0.25f, 0.25f};
+  EXPECT_NEAR(hit_lod_base(s, tilted, hit, sp, 4e-3f) - hit_lod_base(s, r, hit, sp, 4e-3f), 1.0, 1e-5);
+  EXPECT_EQ(hit_lod_base(s, r, hit, sp, -1.f), -INFINITY);  // the cone ended (diffuse bounce)
+  // a 256 × 256 texture adds 8 levels
+  TextureDesc d;
+  d.width = d.height = 256;
+  const TextureView tv{nullptr, &d, 1};
+  TextureSlot slot;
+  slot.texture = 0;
+  EXPECT_NEAR(slot_lod(tv, slot, -2.f), 6.f, 1e-6);
+  slot.xf[0] = slot.xf[4] = 4.f;  // tiled 4 × 4: 16× the texels per unit
+  EXPECT_NEAR(slot_lod(tv, slot, -2.f), 8.f, 1e-6);
+}
+
+// A fine checkerboard far away (about 10 texels per pixel): point-sampled at level 0 its pixels
+// alias into black and white; mip-mapped they are close to the mean, 0.5 in linear values.
+TEST(TextureMip, FarCheckerboardRendersNearItsMean) {
+  Scene s;
+  uint32_t w, h;
+  const uint64_t off = s.textures.add_image(png_bytes(8, 8, checkerboard(8)), "check.png", &w, &h);
+  Material m;
+  m.diffuse = Vec3f(0.f);
+  m.emission = Vec3f(1.f);
+  m.emissive_map.texture = s.textures.add_texture(off, w, h, TextureWrap::Repeat, TextureWrap::Repeat, false, "check.png", true);
+  const uint32_t mat = s.add_material("checker", m);
+  // ±2 around the view's ±1, so the path tracer's filtered samples never leave it
+  add_quad(s, Vec3f(-2, -2, 0), Vec3f(2, -2, 0), Vec3f(2, 2, 0), Vec3f(-2, 2, 0), Vec2f{0, 64}, Vec2f{64, 64}, Vec2f{64, 0},
+           Vec2f{0, 0}, mat);
+  s.ambient = Vec3f(0.f);
+  for (Integrator integ : {Integrator::Whitted, Integrator::Path}) {
+    RenderOptions o = whitted(24, 24);
+    o.camera = facing_camera(3.f);
+    o.integrator = integ;
+    o.spp = 1;
+    o.lights = {PointLight{Vec3f(0, 0, 5), Vec3f(0.f)}};
+    const auto [mip_mean, mip_var] = red_mean_variance(render(s, o));
+    o.mipmaps = false;
+    const auto [raw_mean, raw_var] = red_mean_variance(render(s, o));
+    EXPECT_NEAR(mip_mean, 0.5, 0.01) << int(integ);
+    EXPECT_LT(mip_var, 1e-4) << int(integ);
+    EXPECT_GT(raw_var, 0.01) << int(integ);  // aliasing: pixels from black to white
+  }
 }

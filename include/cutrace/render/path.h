@@ -57,6 +57,7 @@ struct PathState {
   uint32_t depth = 0;       ///< bounces so far
   uint32_t rays = 0;        ///< rays traced for it: extension, shadow and alpha re-traces
   bool prev_delta = true;   ///< the camera ray counts as a delta "sample": emitters seen get weight 1
+  float cone = 0.f;         ///< ray cone width at the current ray's origin (cone_width_at_hit; −1: none)
 };
 
 /// What shading one hit asks the tracer for next: a shadow ray whose contribution `shadow_li`
@@ -87,7 +88,8 @@ CT_HD inline PathBounce path_shade(const ShadingView& s, const LightView& L, Pat
                                    PixelSampler& smp, int max_depth, PathAov* aov) {
   PathBounce out;
   const Vec3f d = normalize(ray.dir);
-  const ShadedHit sh = shade_hit(s, ray, hit);
+  const float cone = cone_width_at_hit(s, ray, hit, st.cone);
+  const ShadedHit sh = shade_hit(s, ray, hit, cone);
   const SurfacePoint& sp = sh.sp;
   const Material& m = sh.m;
   const bool front = dot(sp.n, d) < 0.f;
@@ -158,6 +160,7 @@ CT_HD inline PathBounce path_shade(const ShadingView& s, const LightView& L, Pat
   if (!is_finite(st.beta) || max_component(st.beta) <= 0.f) return out;
   st.prev_pdf = bs.pdf;
   st.prev_delta = bs.delta;
+  st.cone = bs.delta ? cone : -1.f;  // specular chains keep their cone; other bounces read level 0
   if (st.depth >= 2) {
     const float q = fminf(1.f, max_component(st.beta));
     if (u_rr >= q) return out;

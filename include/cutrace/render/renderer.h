@@ -54,6 +54,9 @@ struct RenderOptions {
   std::string env_map;               ///< equirectangular .hdr/.exr environment (path), or empty
   float env_intensity = 1.f;         ///< scale of env_map's radiance
   std::vector<SpotLight> spot_lights;  ///< added to the scene's lights (path)
+  /// Mip-mapped texture filtering: the level of detail from each camera ray's cone (and on through
+  /// delta bounces; render/whitted.h). Off: every texture lookup reads level 0 (bilinear).
+  bool mipmaps = true;
   /// Device, structure, builder, triangle test, CPU threads of the render's Tracer (its
   /// `refine_t` is not used: render hits are never refined, so both pipelines see the same t).
   TraceOptions trace;

@@ -49,6 +49,9 @@ struct ShadingView {
   Vec3f ambient, background;
   /// Extra offset of secondary-ray origins along the normal, in world units (see spawn_origin).
   float surface_epsilon = 0.f;
+  /// Spread angle of a pixel's ray cone (radians; cone_width_at_hit); 0: no cones, textures read
+  /// at level 0 (RenderOptions::mipmaps off).
+  float pixel_spread = 0.f;
 };
 
 struct SurfacePoint {
@@ -135,6 +138,40 @@ CT_HDI Vec3f apply_normal_map(const ShadingView& s, const Hit& h, Vec3f ns, Vec3
   return ln > 0.f && isfinite(ln) ? n / ln : ns;
 }
 
+/// Ray cones for the texture level of detail (Akenine-Möller et al., "Improved Shader and Texture
+/// Level of Detail Using Ray Cones", JCGT 10(1), 2021): a camera ray's cone starts at width 0
+/// with the pixel's spread angle (ShadingView::pixel_spread) and widens linearly with distance;
+/// after a delta (mirror, smooth glass) bounce the cone goes on from its width at the hit with the
+/// same spread (surface curvature is ignored); after any other bounce it ends (width −1: textures
+/// at level 0). The cone's width at hit `h` of `r` whose width at the origin is `width_at_origin`.
+CT_HDI float cone_width_at_hit(const ShadingView& s, const Ray& r, const Hit& h, float width_at_origin) {
+  if (!(s.pixel_spread > 0.f) || width_at_origin < 0.f) return -1.f;
+  return width_at_origin + s.pixel_spread * h.t * length(r.dir);
+}
+
+/// The texture-independent part of the level of detail at a hit (the paper's eq. 34 less the
+/// texture's size, which slot_lod adds): log2(cone width / |cos| of the ray and the geometric
+/// normal) + ½ log2(texture-coordinate area / world area) of the triangle, or, for spheres, of
+/// their (azimuth / 2π, polar angle / π) parametrisation at the hit (dA = 2π² r² sin θ du dv).
+/// −∞ (level 0) without a cone or texture coordinates, and where the ratio is not finite.
+CT_HDI float hit_lod_base(const ShadingView& s, const Ray& r, const Hit& h, const SurfacePoint& sp, float cone_width) {
+  if (!(cone_width > 0.f)) return -INFINITY;
+  const PackedPrim& t = shading_prim(s, h.prim);
+  float ratio;
+  if (h.prim < s.num_tris) {
+    if (!s.uvs) return -INFINITY;
+    const Vec2f* c = s.uvs + 3 * size_t(h.prim);
+    const float uv_area = fabsf((c[1].x - c[0].x) * (c[2].y - c[0].y) - (c[2].x - c[0].x) * (c[1].y - c[0].y));
+    ratio = uv_area / length(cross(t.p1 - t.p0, t.p2 - t.p0));
+  } else {
+    const float rad = t.p1.x;
+    ratio = 1.f / (19.7392088f * rad * rad * sinf(3.14159265f * h.v));
+  }
+  const float cos_a = fabsf(dot(sp.n, r.dir)) / length(r.dir);
+  const float lod = log2f(cone_width / cos_a) + 0.5f * log2f(ratio);
+  return isfinite(lod) ? lod : -INFINITY;
+}
+
 /// A hit with its material as the textures make it there.
 struct ShadedHit {
   SurfacePoint sp;       ///< ns normal-mapped when the material has a normal map
@@ -142,7 +179,8 @@ struct ShadedHit {
   float occlusion = 1.f; ///< the occlusion map's value (Whitted's ambient term)
 };
 
-CT_HDI ShadedHit shade_hit(const ShadingView& s, const Ray& r, const Hit& h) {
+/// `cone_width`: the ray cone's width at the hit (cone_width_at_hit; negative: textures at level 0).
+CT_HDI ShadedHit shade_hit(const ShadingView& s, const Ray& r, const Hit& h, float cone_width) {
   ShadedHit out;
   out.sp = surface_point(s, r, h);
   const Material& base = s.materials[out.sp.material];
@@ -150,7 +188,7 @@ CT_HDI ShadedHit shade_hit(const ShadingView& s, const Ray& r, const Hit& h) {
     out.m = base;
     return out;
   }
-  const TexturedMaterial tm = textured_material(s.textures, base, hit_uv(s, h));
+  const TexturedMaterial tm = textured_material(s.textures, base, hit_uv(s, h), hit_lod_base(s, r, h, out.sp, cone_width));
   out.m = tm.m;
   out.occlusion = tm.occlusion;
   if (base.normal_map.used()) out.sp.ns = apply_normal_map(s, h, out.sp.ns, tm.normal_ts);
@@ -266,11 +304,12 @@ CT_HD Vec3f whitted_radiance(const ShadingView& s, const Trace& trace, const Ray
     Ray ray;
     Vec3f weight;
     int depth;
+    float cone;  ///< the ray cone's width at the ray's origin
   };
   constexpr float kMinWeight = 1e-3f;
   Task stack[kMaxRenderDepth + 2];
   int sp = 0;
-  stack[sp++] = Task{primary, Vec3f(1.f), 0};
+  stack[sp++] = Task{primary, Vec3f(1.f), 0, 0.f};
   Vec3f radiance;
   uint32_t count = 0;
   const AlphaTestedTrace<Trace> tr{s, trace, &count};
@@ -284,7 +323,8 @@ CT_HD Vec3f whitted_radiance(const ShadingView& s, const Trace& trace, const Ray
       radiance += task.weight * s.background;
       continue;
     }
-    const ShadedHit sh = shade_hit(s, task.ray, hit);
+    const float cone = cone_width_at_hit(s, task.ray, hit, task.cone);
+    const ShadedHit sh = shade_hit(s, task.ray, hit, cone);
     const SurfacePoint& sp_ = sh.sp;
     const Material& m = sh.m;
     const Vec3f d = normalize(task.ray.dir);
@@ -321,7 +361,7 @@ CT_HD Vec3f whitted_radiance(const ShadingView& s, const Trace& trace, const Ray
     // recursive rays
     auto push = [&](Vec3f org, Vec3f dir, Vec3f w) {
       if (max_component(w) > kMinWeight && sp < kMaxRenderDepth + 2)
-        stack[sp++] = Task{Ray{org, 0.f, dir, INFINITY}, w, task.depth + 1};
+        stack[sp++] = Task{Ray{org, 0.f, dir, INFINITY}, w, task.depth + 1, cone};
     };
     if (m.is_glass()) {
       const float n1 = entering ? 1.f : m.ior, n2 = entering ? m.ior : 1.f;
