@@ -305,6 +305,7 @@ def render(
     env_intensity: float = 1.0,
     crop: Sequence[int] | None = None,
     pipeline: Literal["megakernel", "wavefront"] | str = "megakernel",
+    mipmaps: bool = True,
 ) -> npt.NDArray[np.float32]:
     """Renders with the Whitted integrator or the path tracer: linear-RGB float32 (height, width, 3), or
     with crop (x0, y0, x1, y1) that window of the image, (y1 - y0, x1 - x0, 3)."""

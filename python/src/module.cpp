@@ -596,7 +596,7 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
                         const std::string& triangle, unsigned nthreads, const PyStructure* structure,
                         const std::string& integrator, uint32_t spp, double time_limit, uint32_t seed, float aperture,
                         float focus_distance, std::optional<nb::handle> env, float env_intensity,
-                        std::optional<std::vector<int64_t>> crop, const std::string& pipeline) {
+                        std::optional<std::vector<int64_t>> crop, const std::string& pipeline, bool mipmaps) {
   if (width == 0 || height == 0) throw nb::value_error("width and height must be at least 1");
   if (fov && !(std::isfinite(*fov) && *fov > 0.f && *fov < 180.f))
     throw nb::value_error("fov must be in (0, 180) degrees");
@@ -617,6 +617,7 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
   opt.spp = spp;
   opt.time_limit_s = time_limit;
   opt.seed = seed;
+  opt.mipmaps = mipmaps;
   opt.aperture = aperture;
   opt.focus_distance = focus_distance;
   if (env && !env->is_none()) opt.env_map = fspath(*env);
@@ -951,13 +952,14 @@ void register_module(nb::module_& m) {
         "structure"_a = nb::none(), "integrator"_a = "whitted", "spp"_a = 0, "time"_a = 0.0, "seed"_a = 0,
         "aperture"_a = 0.f, "focus_distance"_a = 0.f, "env"_a = nb::none(), "env_intensity"_a = 1.f,
         "crop"_a = nb::none(),
-        "pipeline"_a = "megakernel",
+        "pipeline"_a = "megakernel", "mipmaps"_a = true,
         "Renders a Scene (or a file path) as `cutrace render` does: a linear-RGB float32 NumPy array (height, "
         "width, 3). integrator 'whitted' or 'path' (path tracing with next-event estimation and MIS); spp samples "
         "per pixel (0: 1 for whitted, 64 for path); time: stop starting passes after this many seconds (0: none); "
         "seed: the sampler's seed; aperture, focus_distance: thin-lens depth of field; env: an equirectangular "
         ".hdr/.exr environment map (path) scaled by env_intensity; pipeline: 'megakernel' or 'wavefront' (path "
-        "tracer stages over ray queues; the same image). The camera is the scene's (or one framing it), "
+        "tracer stages over ray queues; the same image); mipmaps: False reads every texture at full resolution "
+        "(no mip-mapping). The camera is the scene's (or one framing it), "
         "with eye, target, up, fov (vertical, degrees) overriding; lights [(x, y, z[, intensity]), ...] replace "
         "the scene's. device: cpu, cuda:N or auto. structure: a Structure over this scene's primitives, used "
         "instead of building `accel`. crop (x0, y0, x1, y1): only the pixels x0 <= x < x1, y0 <= y < y1 of the "

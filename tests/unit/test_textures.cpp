@@ -13,7 +13,9 @@
 #include <string>
 #include <vector>
 
+#include "../cli_run.h"
 #include "cutrace/core/error.h"
+#include "cutrace/render/image.h"
 #include "cutrace/render/renderer.h"
 #include "cutrace/render/texture.h"
 #include "cutrace/scene/loaders.h"
@@ -700,4 +702,23 @@ TEST(TextureMip, FarCheckerboardRendersNearItsMean) {
     EXPECT_LT(mip_var, 1e-4) << int(integ);
     EXPECT_GT(raw_var, 0.01) << int(integ);  // aliasing: pixels from black to white
   }
+}
+
+// `cutrace render --no-mipmaps` reads level 0: the far checkerboard of an OBJ aliases with it and
+// not without it.
+TEST_F(TempDir, NoMipmapsFlagReadsLevelZero) {
+  write("check.png", png_bytes(8, 8, checkerboard(8)));
+  write("m.mtl", "newmtl c\nKd 0 0 0\nKe 1 1 1\nmap_Ke check.png\n");
+  const std::string obj = write("q.obj", "mtllib m.mtl\nv -2 -2 0\nv 2 -2 0\nv 2 2 0\nv -2 2 0\nvt 0 0\nvt 64 0\nvt 64 64\n"
+                                         "vt 0 64\nusemtl c\nf 1/1 2/2 3/3 4/4\n");
+  double var[2];
+  for (int off = 0; off < 2; ++off) {
+    const std::string out = (dir_ / (off ? "raw.exr" : "mip.exr")).string();
+    const CliRun r = run_cli("render " + obj + " -o " + out + " --width 24 --height 24 --device cpu -q --camera 0,0,3,0,0,0," +
+                             std::to_string(2.0 * std::atan(1.0 / 3.0) * 180.0 / M_PI) + (off ? " --no-mipmaps" : ""));
+    ASSERT_EQ(r.code, 0) << r.output;
+    var[off] = red_mean_variance(read_exr(out)).second;
+  }
+  EXPECT_LT(var[0], 1e-4);
+  EXPECT_GT(var[1], 0.01);
 }
