@@ -139,14 +139,15 @@ UV_BOUND = 0.01
 UV_TILE = 4
 
 
-def render_uv_pair(tmp: Path, n: int, spp: int, spp_mitsuba: int, seed: int = 1):
+def render_uv_pair(tmp: Path, n: int, spp: int, spp_mitsuba: int, seed: int = 1, mipmaps: bool = True):
     """TextureCoordinateTest's squares as Lambert surfaces of albedo baseColorFactor × the template (sRGB,
     bilinear, repeat), under a uniform environment of radiance 1, direct light only (max depth 1: the sky
     seen through the BSDF sample, occluded where the planes shadow each other), n × n pixels. cutrace reads
     the shared glTF's geometry and texture through an OBJ/MTL written here (the same positions, UVs with v
     flipped back to OBJ's convention, map_Kd = the shared PNG), Mitsuba 3 (scalar_rgb) the same data as
-    PLYs with (u, v) and a `bitmap` texture; both start from the same file bytes. Returns (cutrace, Mitsuba)
-    linear images, float64 (n, n, 3)."""
+    PLYs with (u, v) and a `bitmap` texture; both start from the same file bytes. `mipmaps`: cutrace's
+    mip-mapped filtering (Mitsuba's bitmap has none: bilinear at level 0, averaged by its samples). Returns
+    (cutrace, Mitsuba) linear images, float64 (n, n, 3)."""
     import mitsuba as mi
 
     gltf = scene_file("texture_coordinate_test/TextureCoordinateTest.gltf")
@@ -175,7 +176,7 @@ def render_uv_pair(tmp: Path, n: int, spp: int, spp_mitsuba: int, seed: int = 1)
     v = UV_VIEW
     ours = np.asarray(cutrace.render(str(tmp / "scene.obj"), n, n, device="cpu", integrator="path", spp=spp,
                                      max_depth=1, eye=v["eye"], target=v["target"], up=v["up"], fov=v["fov"], seed=seed,
-                                     env=str(tmp / "sky.hdr")), dtype=np.float64)
+                                     env=str(tmp / "sky.hdr"), mipmaps=mipmaps), dtype=np.float64)
 
     mi.set_variant("scalar_rgb")
     scene = {
@@ -204,13 +205,15 @@ def render_uv_pair(tmp: Path, n: int, spp: int, spp_mitsuba: int, seed: int = 1)
     return ours, ref
 
 
-def test_uv_test_scene_matches_mitsuba(tmp_path):
-    """render_uv_pair at 64 × 64, 256 spp each: tile means within UV_BOUND."""
+@pytest.mark.parametrize("mipmaps", [True, False])
+def test_uv_test_scene_matches_mitsuba(tmp_path, mipmaps):
+    """render_uv_pair at 64 × 64, 256 spp each: tile means within UV_BOUND, mip-mapped (the default) and
+    at level 0 (Mitsuba's filter)."""
     pytest.importorskip("mitsuba", reason="Mitsuba 3 (PyPI mitsuba) is not installed")
     from test_render_mitsuba import block_mean, relative_rmse
 
-    ours, ref = render_uv_pair(tmp_path, 64, 256, 256)
+    ours, ref = render_uv_pair(tmp_path, 64, 256, 256, mipmaps=mipmaps)
     per, mean = relative_rmse(block_mean(ours, UV_TILE), block_mean(ref, UV_TILE))
-    print(f"UV test scene vs Mitsuba: relative RMSE per channel {per}, of the mean {mean:.4f}")
+    print(f"UV test scene vs Mitsuba (mipmaps={mipmaps}): relative RMSE per channel {per}, of the mean {mean:.4f}")
     assert np.all(per <= UV_BOUND), per
     assert mean <= UV_BOUND, mean
