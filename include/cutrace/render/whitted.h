@@ -149,7 +149,7 @@ CT_HDI float cone_width_at_hit(const ShadingView& s, const Ray& r, const Hit& h,
   return width_at_origin + s.pixel_spread * h.t * length(r.dir);
 }
 
-/// The texture-independent part of the level of detail at a hit (the paper's eq. 34 less the
+/// The texture-independent part of the ray cone's level of detail at a hit (the paper's λ less the
 /// texture's size, which slot_lod adds): log2(cone width / |cos| of the ray and the geometric
 /// normal) + ½ log2(texture-coordinate area / world area) of the triangle, or, for spheres, of
 /// their (azimuth / 2π, polar angle / π) parametrisation at the hit (dA = 2π² r² sin θ du dv).
