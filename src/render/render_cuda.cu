@@ -104,6 +104,7 @@ void render_cuda(const ShadingData& data, Tracer& tracer, const PixelParams& hos
   auto textures = cuda::to_device(data.textures, "texture descriptors");
   auto sph_mat = cuda::to_device(data.sphere_material, "sphere materials");
   auto mats = cuda::to_device(data.materials, "materials");
+  auto ggx_albedo = cuda::to_device(data.ggx_albedo, "GGX albedo table");
   auto lights = cuda::to_device(data.lights, "lights");
   auto render_lights = cuda::to_device(data.render_lights, "path tracer lights");
   auto alias = cuda::to_device(data.alias, "light alias table");
@@ -143,6 +144,7 @@ void render_cuda(const ShadingData& data, Tracer& tracer, const PixelParams& hos
   shade.textures.textures = data.textures.empty() ? nullptr : textures.get();
   shade.sphere_material = sph_mat.get();
   shade.materials = mats.get();
+  shade.ggx_albedo = data.ggx_albedo.empty() ? nullptr : ggx_albedo.get();
   shade.lights = lights.get();
   LightView& L = params.lights;
   L.lights = render_lights.get();

@@ -22,6 +22,7 @@ struct ShadingData {
   std::vector<TextureDesc> textures;
   uint32_t alpha_tested = 0;         // some material is alpha MASK or BLEND
   std::vector<Material> materials;
+  std::vector<float> ggx_albedo;     // path tracer: the GGX albedo table (render/bsdf.h), else empty
   std::vector<PointLight> lights;
   Vec3f ambient, background;
   float surface_epsilon = 0.f;

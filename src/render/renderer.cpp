@@ -372,6 +372,7 @@ ShadingView ShadingData::view(const RefineView& records) const {
   v.alpha_tested = alpha_tested;
   v.sphere_material = sphere_material.data();
   v.materials = materials.data();
+  v.ggx_albedo = ggx_albedo.empty() ? nullptr : ggx_albedo.data();
   v.lights = lights.data();
   v.num_lights = static_cast<uint32_t>(lights.size());
   v.ambient = ambient;
@@ -516,7 +517,10 @@ ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera
   d.ambient = scene.ambient;
   d.surface_epsilon = kSurfaceEpsilonRelative * length(scene.bounds().extent());
   d.background = scene.background;
-  if (opt.integrator == Integrator::Path) build_path_lights(scene, opt, cam, d);
+  if (opt.integrator == Integrator::Path) {
+    build_path_lights(scene, opt, cam, d);
+    d.ggx_albedo = ggx_albedo_table();
+  }
   return d;
 }
 

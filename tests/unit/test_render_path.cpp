@@ -188,13 +188,18 @@ TEST(Bsdf, SamplingMatchesEvaluation) {
   metal.fresnel_mirror = 1;
   metal.roughness = 0.5f;
   mats.push_back(metal);
+  Material white_metal = metal;  // no Fresnel falloff: compensated, it keeps all the energy
+  white_metal.mirror = Vec3f(1.f);
+  white_metal.fresnel_mirror = 0;
+  mats.push_back(white_metal);
   Material glass = diffuse(Vec3f(0.f));
   glass.transmission = Vec3f(1.f);
   glass.ior = 1.5f;
   glass.roughness = 0.5f;
   mats.push_back(glass);
-  for (size_t mi = 0; mi < mats.size(); ++mi) {
-    const Bsdf b = make_bsdf(mats[mi]);
+  // each material without and with the multiple-scattering compensation (conductors only use it)
+  for (size_t mi = 0; mi < 2 * mats.size(); ++mi) {
+    const Bsdf b = make_bsdf(mats[mi % mats.size()], mi < mats.size() ? nullptr : ggx_albedo_table().data());
     for (float cos_o : {0.9f, 0.4f, -0.6f}) {
       if (cos_o < 0.f && b.kind != BsdfKind::Dielectric) continue;
       const Vec3f wo(std::sqrt(1.f - cos_o * cos_o), 0.f, cos_o);
@@ -272,26 +277,60 @@ TEST(Bsdf, VisibleNormalsAtNormalIncidence) {
   }
 }
 
-// A rough conductor of reflectance 1 (no Fresnel falloff): single-scattering GGX loses the energy
-// of inter-reflections between microfacets — 8 to 15 % at α = 0.25 (directional albedo 0.92 at
-// normal incidence, 0.85 at grazing), never gains any. A smooth one returns the environment exactly.
-TEST(PathFurnace, RoughConductorSphereWithinSingleScatteringLoss) {
+// White furnace for rough conductors: a sphere of reflectance 1 (no Fresnel falloff) in a uniform
+// environment of radiance 0.5 renders 0.5 within 2 % in the mean and 10 % per pixel at roughness
+// 0.25, 0.5 and 1 — the multiple-scattering compensation returns what the single-scattering lobe
+// loses (its directional albedo is 0.31 to 0.99, see GgxAlbedoTableMatchesIndependentEstimate).
+// A smooth one returns the environment exactly.
+TEST(PathFurnace, RoughConductorSphereVanishes) {
   Material m = diffuse(Vec3f(0.f));
   m.mirror = Vec3f(1.f);
-  m.roughness = 0.5f;
   RenderOptions o = path_options(24, 24, 64);
   o.max_depth = 64;
-  const Image img = render(furnace(m), o);
-  for (const Vec3f& p : img.pixels) {
-    ASSERT_LE(p.x, 0.5f * 1.05f);  // per pixel: noise only
-    ASSERT_GE(p.x, 0.5f * 0.75f);
+  for (float r : {0.25f, 0.5f, 1.f}) {
+    m.roughness = r;
+    const Image img = render(furnace(m), o);
+    for (const Vec3f& p : img.pixels) ASSERT_NEAR(p.x, 0.5f, 0.5f * 0.1f) << "roughness " << r;
+    EXPECT_NEAR(mean_of(img).x, 0.5f, 0.5f * 0.02f) << "roughness " << r;
   }
-  const Vec3f mean = mean_of(img);
-  EXPECT_LE(mean.x, 0.5f * 0.95f);  // the single-scattering loss is there ...
-  EXPECT_GE(mean.x, 0.5f * 0.84f);  // ... and no more
   m.roughness = 0.f;
   const Image smooth = render(furnace(m), o);
   for (const Vec3f& p : smooth.pixels) ASSERT_NEAR(p.x, 0.5f, 1e-4f);
+}
+
+// The albedo table that drives the compensation, read bilinearly between its nodes, against an
+// independent estimate: a midpoint sum of the single-scattering lobe's eval() (F = 1) over the
+// hemisphere in (θ, φ). Within 2·10⁻³ away from grazing, 10⁻² at μ = 0.05; the lobe alone loses
+// energy (E < 1) and the compensated one keeps E · (1 + (1 − E) / E) = 1.
+TEST(Bsdf, GgxAlbedoTableMatchesIndependentEstimate) {
+  const float* table = ggx_albedo_table().data();
+  for (float alpha : {0.0625f, 0.3f, 0.7f, 1.f})
+    for (float mu : {0.05f, 0.5f, 0.9f, 1.f}) {
+      Bsdf b;
+      b.kind = BsdfKind::Conductor;
+      b.f0 = Vec3f(1.f);
+      b.schlick_f = false;
+      b.alpha = alpha;
+      b.p_spec = 1.f;
+      const Vec3f wo(std::sqrt(1.f - mu * mu), 0.f, mu);
+      const int nt = 1024, np = 256;
+      double e = 0.0;
+      for (int i = 0; i < nt; ++i) {
+        const double th = 0.5 * kPi * (i + 0.5) / nt;
+        for (int j = 0; j < np; ++j) {
+          const double ph = kPi * (j + 0.5) / np;  // the lobe is symmetric about the xz plane
+          float pdf;
+          const Vec3f wi(float(std::sin(th) * std::cos(ph)), float(std::sin(th) * std::sin(ph)), float(std::cos(th)));
+          e += b.eval(wo, wi, &pdf).x * std::sin(th);
+        }
+      }
+      e *= 2.0 * (0.5 * kPi / nt) * (kPi / np);
+      const float t = ggx_albedo(table, mu, alpha);
+      EXPECT_NEAR(t, e, mu < 0.1f ? 1e-2 : 2e-3) << "alpha " << alpha << " mu " << mu;
+      EXPECT_LT(e, 1.0);
+      b.albedo_table = table;
+      EXPECT_NEAR(t * b.multiscatter_scale(mu).x, 1.f, 1e-5f);
+    }
 }
 
 TEST(PathRender, SameSeedSameBytesAcrossThreadCounts) {

@@ -15,8 +15,15 @@
 /// - Dielectric: GGX (or smooth) reflection and refraction with the exact unpolarised Fresnel term;
 ///   transmitted radiance is scaled by 1/η² (non-symmetric scattering, Veach 1997 ch. 5).
 /// f values returned include the cosine factor |cos θ_i| (what the estimators multiply by).
+///
+/// Multiple scattering: a rough conductor's lobe is scaled by 1 + F0 (1 − E(μo)) / E(μo)
+/// (Turquin, "Practical multiple scattering compensation for microfacet models", Industrial Light &
+/// Magic technical report, 2019; after Kulla & Conty, "Revisiting Physically Based Shading at
+/// Imageworks", SIGGRAPH 2017 course), E(μ, α) the directional albedo of the single-scattering GGX
+/// lobe with F = 1, tabulated once per process (ggx_albedo_table()) and looked up bilinearly.
 
 #include <cstdint>
+#include <vector>
 
 #include "cutrace/core/vec.h"
 #include "cutrace/render/sampler.h"
@@ -134,6 +141,63 @@ CT_HDI bool refract_dir(Vec3f w, Vec3f n, float eta, Vec3f* wt, float* etap) {
   return true;
 }
 
+// ---- directional albedo of the GGX reflection lobe (for multiple-scattering compensation)
+
+/// Nodes of the albedo table per axis: μ_i = i / (kGgxAlbedoRes − 1), α_j = j / (kGgxAlbedoRes − 1).
+constexpr int kGgxAlbedoRes = 32;
+/// Floats in the table: E(μ_i, α_j) at index j · kGgxAlbedoRes + i.
+constexpr int kGgxAlbedoSize = kGgxAlbedoRes * kGgxAlbedoRes;
+
+/// E(μ, α) = ∫ D G2 / (4 μ) dωi of the GGX reflection lobe with F = 1 (μ = cos θo), by the midpoint
+/// rule on an n × n grid over the visible-normal sampler's unit square: each point's weight
+/// f cos / pdf is G2(wo, wi) / G1(wo), zero where the mirrored direction falls below the horizon.
+/// The radial coordinate is substituted u = 1 − (1 − t)⁴ to crowd the grid towards u = 1, where
+/// the heavy tail of D (the normals tilted beyond 45°, a fraction of order α² of the square) lies.
+inline float ggx_albedo_quadrature(float mu, float alpha, int n) {
+  if (alpha < kSmoothAlpha) return 1.f;  // a perfect mirror
+  mu = fmaxf(mu, 1e-4f);                 // the grazing limit
+  const Vec3f wo(sqrtf(fmaxf(0.f, 1.f - mu * mu)), 0.f, mu);
+  const float g1 = ggx_g1(wo, alpha);
+  double sum = 0.0;
+  for (int a = 0; a < n; ++a) {
+    const double s = 1.0 - (a + 0.5) / n, s3 = s * s * s;  // 1 − t
+    double row = 0.0;
+    for (int b = 0; b < n; ++b) {
+      const Vec3f m = ggx_sample_visible(wo, alpha, Vec2f{float(1.0 - s3 * s), (b + 0.5f) / n});
+      const Vec3f wi = reflect(-wo, m);
+      if (wi.z > 0.f) row += ggx_g2(wo, wi, alpha) / g1;
+    }
+    sum += row * 4.0 * s3;  // du/dt
+  }
+  return float(sum / (double(n) * n));
+}
+
+/// The albedo table (see kGgxAlbedoSize), computed on first use (64 × 64 points per node) and kept
+/// for the process; the renderer copies it into its shading data (host and device).
+inline const std::vector<float>& ggx_albedo_table() {
+  static const std::vector<float> table = [] {
+    std::vector<float> t(kGgxAlbedoSize);
+    for (int j = 0; j < kGgxAlbedoRes; ++j)
+      for (int i = 0; i < kGgxAlbedoRes; ++i)
+        t[j * kGgxAlbedoRes + i] = ggx_albedo_quadrature(float(i) / (kGgxAlbedoRes - 1), float(j) / (kGgxAlbedoRes - 1), 64);
+    return t;
+  }();
+  return table;
+}
+
+/// E(μ, α) from the table, bilinear between nodes (α above 1 reads α = 1).
+CT_HDI float ggx_albedo(const float* table, float mu, float alpha) {
+  constexpr float r = float(kGgxAlbedoRes - 1);
+  const float x = fminf(fmaxf(mu * r, 0.f), r), y = fminf(fmaxf(alpha * r, 0.f), r);
+  const int x0 = int(x) < kGgxAlbedoRes - 1 ? int(x) : kGgxAlbedoRes - 2;
+  const int y0 = int(y) < kGgxAlbedoRes - 1 ? int(y) : kGgxAlbedoRes - 2;
+  const float fx = x - float(x0), fy = y - float(y0);
+  const float* row = table + y0 * kGgxAlbedoRes + x0;
+  const float e0 = row[0] + (row[1] - row[0]) * fx;
+  const float e1 = row[kGgxAlbedoRes] + (row[kGgxAlbedoRes + 1] - row[kGgxAlbedoRes]) * fx;
+  return e0 + (e1 - e0) * fy;
+}
+
 // ---- the BSDF
 
 enum class BsdfKind : uint32_t { Layered = 0, Conductor = 1, Dielectric = 2 };
@@ -154,6 +218,9 @@ struct Bsdf {
   float eta = 1.5f;     ///< dielectric: inside over outside
   bool schlick_f = true;///< conductor: Fresnel by Schlick (else constant f0)
   float p_spec = 0.f;   ///< probability of sampling the specular lobe (layered, conductor)
+  /// Conductor: the albedo table (ggx_albedo_table()) that compensates the rough lobe's
+  /// multiple scattering; null: single scattering only.
+  const float* albedo_table = nullptr;
 
   CT_HDI bool specular_is_delta() const { return alpha < kSmoothAlpha; }
   /// True if no lobe can be evaluated for arbitrary directions (NEE useless).
@@ -166,6 +233,15 @@ struct Bsdf {
     return schlick(f0, cos_h);
   }
 
+  /// Turquin's multiple-scattering factor 1 + F0 (1 − E(μo)) / E(μo) of the rough conductor lobe
+  /// (1 for other kinds, smooth lobes or without a table). It depends on wo only, so sampling by
+  /// visible normals keeps its density and the sample weight takes the factor.
+  CT_HDI Vec3f multiscatter_scale(float cos_o) const {
+    if (kind != BsdfKind::Conductor || !albedo_table || specular_is_delta()) return Vec3f(1.f);
+    const float e = fmaxf(1e-4f, ggx_albedo(albedo_table, cos_o, alpha));
+    return Vec3f(1.f) + f0 * ((1.f - e) / e);
+  }
+
   /// f(wo, wi) |cos θ_i| of the non-delta lobes, and their sampling density.
   CT_HDI Vec3f eval(Vec3f wo, Vec3f wi, float* pdf) const {
     *pdf = 0.f;
@@ -176,7 +252,7 @@ struct Bsdf {
     if (!specular_is_delta() && p_spec > 0.f) {
       const Vec3f m = normalize(wo + wi);
       const float d = ggx_d(m, alpha);
-      f += spec_fresnel(dot(wo, m)) * (d * ggx_g2(wo, wi, alpha) / (4.f * wo.z));
+      f += spec_fresnel(dot(wo, m)) * multiscatter_scale(wo.z) * (d * ggx_g2(wo, wi, alpha) / (4.f * wo.z));
       p += p_spec * ggx_visible_pdf(wo, m, alpha) / (4.f * dot(wo, m));
     }
     *pdf = p;
@@ -275,8 +351,9 @@ CT_HDI float material_alpha(const Material& m, bool phong_lobe) {
   return phong_lobe ? sqrtf(2.f / (fmaxf(m.shininess, 0.f) + 2.f)) : 0.f;
 }
 
-/// The path tracer's reading of a Material (see the file comment).
-CT_HDI Bsdf make_bsdf(const Material& m) {
+/// The path tracer's reading of a Material (see the file comment); `albedo_table` (may be null: no
+/// compensation) is ggx_albedo_table(), for a rough conductor's multiple-scattering compensation.
+CT_HDI Bsdf make_bsdf(const Material& m, const float* albedo_table = nullptr) {
   Bsdf b;
   if (m.is_glass()) {
     b.kind = BsdfKind::Dielectric;
@@ -290,6 +367,7 @@ CT_HDI Bsdf make_bsdf(const Material& m) {
   b.f0 = conductor ? m.mirror : m.specular;
   b.schlick_f = conductor ? m.fresnel_mirror != 0u : true;
   b.alpha = material_alpha(m, !conductor);
+  if (conductor) b.albedo_table = albedo_table;
   if (!conductor && b.alpha < kSmoothAlpha) b.alpha = kSmoothAlpha;  // the layered lobe is always glossy
   b.diffuse = m.diffuse * (1.f - fminf(1.f, max_component(b.f0)));
   const float ws = max_component(b.f0) > 0.f ? luminance(b.f0) + 1e-3f : 0.f, wd = luminance(b.diffuse);

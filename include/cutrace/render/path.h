@@ -107,7 +107,7 @@ CT_HD inline PathBounce path_shade(const ShadingView& s, const LightView& L, Pat
     }
   }
 
-  const Bsdf bsdf = make_bsdf(m);
+  const Bsdf bsdf = make_bsdf(m, s.ggx_albedo);
   // orientation: opaque surfaces shade on the viewer's side; dielectrics keep outside = normal
   const Vec3f n_face = front ? sp.n : -sp.n;
   Vec3f ns = bsdf.kind == BsdfKind::Dielectric ? sp.ns : (front ? sp.ns : -sp.ns);

@@ -44,6 +44,9 @@ struct ShadingView {
   uint32_t alpha_tested = 0;
   const uint32_t* sphere_material = nullptr;
   const Material* materials = nullptr;
+  /// Directional albedo of the GGX lobe (ggx_albedo_table(), render/bsdf.h) for the path tracer's
+  /// multiple-scattering compensation of rough conductors, or null (single scattering).
+  const float* ggx_albedo = nullptr;
   const PointLight* lights = nullptr;
   uint32_t num_lights = 0;
   Vec3f ambient, background;
