@@ -278,10 +278,9 @@ TEST(Bsdf, VisibleNormalsAtNormalIncidence) {
 }
 
 // White furnace for rough conductors: a sphere of reflectance 1 (no Fresnel falloff) in a uniform
-// environment of radiance 0.5 renders 0.5 within 2 % in the mean and 10 % per pixel at roughness
+// environment of radiance 0.5 renders 0.5 within 0.5 % in the mean and 10 % per pixel at roughness
 // 0.25, 0.5 and 1 — the multiple-scattering compensation returns what the single-scattering lobe
-// loses (its directional albedo is 0.31 to 0.99, see GgxAlbedoTableMatchesIndependentEstimate).
-// A smooth one returns the environment exactly.
+// loses (without it the means are 0.4955, 0.446 and 0.203). A smooth one returns it exactly.
 TEST(PathFurnace, RoughConductorSphereVanishes) {
   Material m = diffuse(Vec3f(0.f));
   m.mirror = Vec3f(1.f);
@@ -291,7 +290,7 @@ TEST(PathFurnace, RoughConductorSphereVanishes) {
     m.roughness = r;
     const Image img = render(furnace(m), o);
     for (const Vec3f& p : img.pixels) ASSERT_NEAR(p.x, 0.5f, 0.5f * 0.1f) << "roughness " << r;
-    EXPECT_NEAR(mean_of(img).x, 0.5f, 0.5f * 0.02f) << "roughness " << r;
+    EXPECT_NEAR(mean_of(img).x, 0.5f, 0.5f * 0.005f) << "roughness " << r;
   }
   m.roughness = 0.f;
   const Image smooth = render(furnace(m), o);
@@ -313,7 +312,7 @@ TEST(Bsdf, GgxAlbedoTableMatchesIndependentEstimate) {
       b.alpha = alpha;
       b.p_spec = 1.f;
       const Vec3f wo(std::sqrt(1.f - mu * mu), 0.f, mu);
-      const int nt = 1024, np = 256;
+      const int nt = 512, np = 1024;  // fine in φ: near grazing the lobe is narrow across the plane of incidence
       double e = 0.0;
       for (int i = 0; i < nt; ++i) {
         const double th = 0.5 * kPi * (i + 0.5) / nt;
