@@ -280,7 +280,8 @@ TEST(Bsdf, VisibleNormalsAtNormalIncidence) {
 // White furnace for rough conductors: a sphere of reflectance 1 (no Fresnel falloff) in a uniform
 // environment of radiance 0.5 renders 0.5 within 0.5 % in the mean and 10 % per pixel at roughness
 // 0.25, 0.5 and 1 — the multiple-scattering compensation returns what the single-scattering lobe
-// loses (without it the means are 0.4955, 0.446 and 0.203). A smooth one returns it exactly.
+// loses (without it the means are 0.4955, 0.446 and 0.203), and the wavefront pipeline on two
+// threads gives the megakernel's bytes. A smooth one returns the environment exactly.
 TEST(PathFurnace, RoughConductorSphereVanishes) {
   Material m = diffuse(Vec3f(0.f));
   m.mirror = Vec3f(1.f);
@@ -291,6 +292,14 @@ TEST(PathFurnace, RoughConductorSphereVanishes) {
     const Image img = render(furnace(m), o);
     for (const Vec3f& p : img.pixels) ASSERT_NEAR(p.x, 0.5f, 0.5f * 0.1f) << "roughness " << r;
     EXPECT_NEAR(mean_of(img).x, 0.5f, 0.5f * 0.005f) << "roughness " << r;
+    // the compensated lobe keeps the wavefront's bytes equal to the megakernel's
+    RenderOptions w = o;
+    w.pipeline = RenderPipeline::Wavefront;
+    w.trace.threads = 2;
+    const Image wf = render(furnace(m), w);
+    ASSERT_EQ(wf.pixels.size(), img.pixels.size());
+    for (size_t i = 0; i < img.pixels.size(); ++i)
+      for (int c = 0; c < 3; ++c) ASSERT_EQ(wf.pixels[i][c], img.pixels[i][c]) << "roughness " << r << " pixel " << i;
   }
   m.roughness = 0.f;
   const Image smooth = render(furnace(m), o);
