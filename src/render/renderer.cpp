@@ -519,7 +519,10 @@ ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera
   d.background = scene.background;
   if (opt.integrator == Integrator::Path) {
     build_path_lights(scene, opt, cam, d);
-    d.ggx_albedo = ggx_albedo_table();
+    // the albedo table serves conductors (a textured glTF material may turn into one per hit)
+    if (std::any_of(scene.materials.begin(), scene.materials.end(),
+                    [](const Material& m) { return m.is_mirror() || m.has_textures(); }))
+      d.ggx_albedo = ggx_albedo_table();
   }
   return d;
 }
