@@ -375,6 +375,7 @@ ShadingView ShadingData::view(const RefineView& records) const {
   v.alpha_tested = alpha_tested;
   v.sphere_material = sphere_material.data();
   v.materials = materials.data();
+  v.ggx_albedo = ggx_albedo.empty() ? nullptr : ggx_albedo.data();
   v.lights = lights.data();
   v.num_lights = static_cast<uint32_t>(lights.size());
   v.ambient = ambient;
@@ -521,7 +522,13 @@ ShadingData prepare_shading(const Scene& scene, const RenderOptions& opt, Camera
   d.ambient = scene.ambient;
   d.surface_epsilon = kSurfaceEpsilonRelative * length(scene.bounds().extent());
   d.background = scene.background;
-  if (opt.integrator == Integrator::Path) build_path_lights(scene, opt, cam, d);
+  if (opt.integrator == Integrator::Path) {
+    build_path_lights(scene, opt, cam, d);
+    // the albedo table serves conductors (a textured glTF material may turn into one per hit)
+    if (std::any_of(scene.materials.begin(), scene.materials.end(),
+                    [](const Material& m) { return m.is_mirror() || m.has_textures(); }))
+      d.ggx_albedo = ggx_albedo_table();
+  }
   return d;
 }
 
