@@ -10,7 +10,7 @@
 #include "cutrace/accel/faces.h"
 #include "cutrace/builders/instance_builder.h"
 #include "cutrace/core/error.h"
-#include "cutrace/trace/refine_t.h"
+#include "cutrace/trace/instanced_hits.h"
 #include "cutrace/trace/tracer.h"
 
 namespace cutrace {

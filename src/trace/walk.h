@@ -27,7 +27,7 @@
 #include <string>
 
 #include "cutrace/accel/faces.h"
-#include "cutrace/accel/instances.h"
+#include "cutrace/trace/instanced_hits.h"
 #include "cutrace/core/error.h"
 #include "cutrace/trace/refine_t.h"
 #include "cutrace/trace/tracer.h"

@@ -8,7 +8,7 @@
 
 #include "builders/bvh_wide_cpu_builder.h"
 #include "cutrace/accel/dispatch.h"
-#include "cutrace/accel/instances.h"
+#include "cutrace/trace/instanced_hits.h"
 #include "cutrace/core/error.h"
 #include "cutrace/core/parallel.h"
 #include "trace/backend.h"

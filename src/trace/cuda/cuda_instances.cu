@@ -5,7 +5,7 @@
 #include <vector>
 
 #include "cutrace/accel/dispatch.h"
-#include "cutrace/accel/instances.h"
+#include "cutrace/trace/instanced_hits.h"
 #include "cutrace/core/cuda/cuda_util.h"
 #include "trace/backend.h"
 #include "trace/cuda/launch.h"
