@@ -89,4 +89,17 @@ std::vector<nb::object> result_arrays(ResultBlock& block, const Field (&fields)[
   return result_arrays(block, fields, K, lead, records, fw);
 }
 
+/// Runs f; a cutrace::Error becomes a ValueError with its message (OutOfMemoryError passes on,
+/// for the MemoryError translation).
+template <class F>
+auto value_errors(F f) -> decltype(f()) {
+  try {
+    return f();
+  } catch (const OutOfMemoryError&) {
+    throw;
+  } catch (const Error& e) {
+    throw nb::value_error(e.what());
+  }
+}
+
 }  // namespace cutrace::py

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "arrays.h"
 #include "cutrace/accel/structures.h"
 #include "cutrace/core/error.h"
 #include "cutrace/scene/scene.h"
@@ -34,18 +35,6 @@ nb::object numpy_of(std::vector<T>&& v, std::vector<size_t> shape) {
   auto* owned = new std::vector<T>(std::move(v));
   nb::capsule owner(owned, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
   return nb::ndarray<nb::numpy, T>(owned->data(), shape.size(), shape.data(), owner).cast();
-}
-
-/// Runs f, a cutrace::Error becoming a ValueError.
-template <class F>
-auto value_errors(F f) -> decltype(f()) {
-  try {
-    return f();
-  } catch (const OutOfMemoryError&) {
-    throw;
-  } catch (const Error& e) {
-    throw nb::value_error(e.what());
-  }
 }
 
 /// A transform from None (the identity), a (3, 4) array or a (4, 4) one whose last row is 0 0 0 1.

@@ -34,16 +34,6 @@ namespace {
 
 // ---- small helpers
 
-/// Runs a parser of cutrace's (throws cutrace::Error listing the choices) as a ValueError.
-template <class F>
-auto parse_or_value_error(F f) -> decltype(f()) {
-  try {
-    return f();
-  } catch (const Error& e) {
-    throw nb::value_error(e.what());
-  }
-}
-
 std::string lower(std::string s) {
   std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return char(std::tolower(c)); });
   return s;
@@ -55,7 +45,7 @@ DeviceKind parse_device_arg(nb::handle device) {
   if (d == "cuda:0" || d == "gpu:0") d = "cuda";
   if (d == "cpu:0") d = "cpu";
   if (d == "auto") return cuda_available() ? DeviceKind::Cuda : DeviceKind::Cpu;
-  const DeviceKind k = parse_or_value_error([&] { return parse_device(d); });
+  const DeviceKind k = value_errors([&] { return parse_device(d); });
   if (k == DeviceKind::Cuda) {
     std::string why;
     if (!cuda_available(&why)) throw std::runtime_error("device='cuda' requested but CUDA is not usable: " + why);
@@ -475,11 +465,11 @@ class RaycastingScene {
   static TraceOptions make_options(unsigned nthreads, nb::handle device, const std::string& accel,
                                    const std::string& triangle, const std::string& builder, const std::string& kernel) {
     TraceOptions o;
-    o.accel = parse_or_value_error([&] { return parse_accel(accel); });
-    o.kernel = parse_or_value_error([&] { return parse_trace_kernel(kernel); });
-    o.build.bvh_builder = parse_or_value_error([&] { return parse_bvh_builder(builder); });
-    o.triangle = parse_or_value_error([&] { return parse_triangle_algo(triangle); });
-    parse_or_value_error([&] { check_trace_options(o); return 0; });
+    o.accel = value_errors([&] { return parse_accel(accel); });
+    o.kernel = value_errors([&] { return parse_trace_kernel(kernel); });
+    o.build.bvh_builder = value_errors([&] { return parse_bvh_builder(builder); });
+    o.triangle = value_errors([&] { return parse_triangle_algo(triangle); });
+    value_errors([&] { check_trace_options(o); return 0; });
     o.threads = nthreads;
     o.build.threads = nthreads;
     o.device = parse_device_arg(device);
@@ -612,8 +602,8 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
   opt.width = width;
   opt.height = height;
   opt.max_depth = max_depth;
-  opt.integrator = parse_or_value_error([&] { return parse_integrator(integrator); });
-  opt.pipeline = parse_or_value_error([&] { return parse_pipeline(pipeline); });
+  opt.integrator = value_errors([&] { return parse_integrator(integrator); });
+  opt.pipeline = value_errors([&] { return parse_pipeline(pipeline); });
   opt.spp = spp;
   opt.time_limit_s = time_limit;
   opt.seed = seed;
@@ -622,8 +612,8 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
   opt.focus_distance = focus_distance;
   if (env && !env->is_none()) opt.env_map = fspath(*env);
   opt.env_intensity = env_intensity;
-  opt.trace.accel = parse_or_value_error([&] { return parse_accel(accel); });
-  opt.trace.triangle = parse_or_value_error([&] { return parse_triangle_algo(triangle); });
+  opt.trace.accel = value_errors([&] { return parse_accel(accel); });
+  opt.trace.triangle = value_errors([&] { return parse_triangle_algo(triangle); });
   opt.trace.threads = nthreads;
   opt.trace.build.threads = nthreads;
   opt.trace.device = parse_device_index(nb::cast<std::string>(nb::str(device)), &opt.trace.device_index);
@@ -634,7 +624,7 @@ nb::object render_scene(nb::handle scene_or_path, uint32_t width, uint32_t heigh
       throw nb::value_error("crop must be four pixel coordinates (x0, y0, x1, y1) >= 0");
     opt.crop = CropWindow{uint32_t(c[0]), uint32_t(c[1]), uint32_t(c[2]), uint32_t(c[3])};
   }
-  parse_or_value_error([&] { check_render_options(opt); return 0; });
+  value_errors([&] { check_render_options(opt); return 0; });
   Camera cam = scene->camera ? *scene->camera : default_camera(*scene);
   if (eye) cam.eye = vec3(*eye, "eye");
   if (target) cam.target = vec3(*target, "target");

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <vector>
 
+#include "arrays.h"
 #include "cutrace/builders/structure_file.h"
 #include "cutrace/core/error.h"
 #include "cutrace/scene/scene.h"
@@ -73,13 +74,7 @@ auto file_errors(const std::string& path, F f) -> decltype(f()) {
     PyErr_SetString(PyExc_FileNotFoundError, (path + ": no such file").c_str());
     throw nb::python_error();
   }
-  try {
-    return f();
-  } catch (const OutOfMemoryError&) {
-    throw;
-  } catch (const Error& e) {
-    throw nb::value_error(e.what());
-  }
+  return value_errors(f);
 }
 
 /// The rays' leading shape; traced by f(tracer, rays, n) on `device` without the GIL.
